@@ -28,7 +28,7 @@ class Intrinsics:
 
     @staticmethod
     def from_hfov(height: int = IMAGE_HW[0], width: int = IMAGE_HW[1], hfov_deg: float = HFOV_DEG) -> "Intrinsics":
-        f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+        f = round((width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0), 9)  # 90 deg gives exactly W / 2
         return Intrinsics(height, width, f, f, width / 2.0, height / 2.0)
 
     def scaled(self, height: int, width: int) -> "Intrinsics":
