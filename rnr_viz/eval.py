@@ -10,6 +10,7 @@ adds one entry). Scenes load lazily, one simulator per scene file, reused across
 """
 
 import gzip
+import zlib
 import json
 import re
 import time
@@ -110,6 +111,7 @@ def agent_spec(name: str) -> AgentSpec:
 def run_one(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> EpisodeResult:
     """Evaluate one episode: fetch its scene's simulator, build a fresh agent, run the shared loop."""
     sim = pool.get(episode.scene_id)
+    sim.reseed([cfg.seed, zlib.crc32(episode.episode_id.encode())])  # noise independent of episode order
     agent = agent_spec(cfg.agent).make(sim, cfg)
     return run_episode(sim, agent, episode, max_steps=cfg.max_steps)
 

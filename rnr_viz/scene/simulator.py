@@ -108,15 +108,19 @@ class Simulator:
         self._blank = (np.zeros((h, w, 3), np.uint8), np.zeros((h, w), np.float32))
         for a in self._blank:
             a.setflags(write=False)  # shared by every observation when rendering is off
-        seq = np.random.SeedSequence(cfg.seed)
-        s_pose, s_act, s_odo = seq.spawn(3)
-        self._rng = np.random.default_rng(s_pose)
-        self._actuation = ActuationNoise(s_act)
-        self._odometry = OdometryNoise(s_odo, level=cfg.noise_level)
+        self.reseed(cfg.seed)
         self._use_actuation = cfg.actuation_noise
         self._use_odometry = cfg.odometry_noise
         self._pose: Pose2D | None = None
         self._steps = 0
+
+    def reseed(self, seed: int | list[int]) -> None:
+        """Restart the start-pose and both noise streams from ``seed`` (e.g. per episode, so results do not depend
+        on the order episodes run in)."""
+        s_pose, s_act, s_odo = np.random.SeedSequence(seed).spawn(3)
+        self._rng = np.random.default_rng(s_pose)
+        self._actuation = ActuationNoise(s_act)
+        self._odometry = OdometryNoise(s_odo, level=self.cfg.noise_level)
 
     # ------------------------------------------------------------------------------------------------- properties
 
