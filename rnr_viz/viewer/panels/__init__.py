@@ -1,0 +1,1 @@
+"""GUI panels of the viewer, one module each: ``build_<name>_panel(server, state, ...) -> <Name>Panel``."""
