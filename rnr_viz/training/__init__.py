@@ -1,0 +1,1 @@
+"""Trainers of the RNR-Map networks (``python -m rnr_viz.train <name>``)."""

@@ -242,3 +242,21 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def make_sources(cfg, root: Path = DEFAULT_ROOT) -> tuple[TrajectoryBatchSource, TrajectoryBatchSource]:
+    """(train, val) sources over the cached train / val trajectories (recorded first if missing).
+
+    ``cfg`` needs ``frames`` (frames per subset); an optional ``window`` (consecutive steps a subset is drawn from)."""
+    window = getattr(cfg, "window", 24)
+    folders = {}
+    for split in ("train", "val"):
+        from rnr_viz.scene.splits import split_seeds
+
+        wanted = [Path(root) / split / f"apt_{s}" for s in split_seeds(split)]
+        if not all((f / "meta.json").exists() for f in wanted):
+            n = TrajectoryConfig.trajectories if split == "train" else 4
+            cache_split(split, TrajectoryConfig(trajectories=n), root)
+        folders[split] = wanted
+    return (TrajectoryBatchSource(folders["train"], cfg.frames, window),
+            TrajectoryBatchSource(folders["val"], cfg.frames, window))

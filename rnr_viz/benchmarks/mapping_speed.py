@@ -1,0 +1,67 @@
+"""Benchmark of the RNR-Map mapping step F_map (encoder theta_enc + registration F_reg + fusion), one 128x128 frame.
+
+``python -m rnr_viz.bench mapping_speed [--threads 2] [--repeats 30]``; compared with the authors' code on this CPU
+(74 ms, notes/reference-implementation.md) and the paper's GPU figure (10.9 ms, 92 Hz).
+"""
+
+import argparse
+
+import numpy as np
+import torch
+
+from rnr_viz.benchmarks.common import format_table, save_results, time_median
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.model.registration import depth_to_feature_res, fuse
+from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
+from rnr_viz.training.common import SyntheticBatchSource
+
+AUTHORS_MS = 74.0
+PAPER_GPU_MS = 10.9
+
+
+def load_model() -> tuple[RNRMap, str]:
+    """Shipped weights when present, else a seeded random init (speed does not depend on the weights)."""
+    p = default_weights_path()
+    if p.is_file():
+        return load_checkpoint(p), str(p)
+    torch.manual_seed(0)
+    return RNRMap().eval(), "random init (no shipped weights)"
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench mapping_speed")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=30)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    model, weights = load_model()
+    b = SyntheticBatchSource((128, 128), frames=2).sample(1, np.random.default_rng(0))
+    rgb, depth, pose = b.rgb[0, 1:2], b.depth[0, 1:2], b.pose[0, 1:2]
+    K = Intrinsics.from_hfov(128, 128)
+    state = model.new_map()
+    with torch.no_grad():
+        feat = model.encode(rgb, depth)
+
+        def enc() -> None:
+            model.encode(rgb, depth)
+
+        def reg() -> None:
+            lm, lc = model.register(feat, depth, pose, K)
+            fuse(state.latents, state.counts, lm[0], lc[0])
+
+        def step() -> None:
+            model.integrate(state, rgb[0], depth[0], pose[0], K)
+
+        rows = []
+        for name, fn in (("encoder", enc), ("registration + fusion", reg), ("mapping step (encode + register)", step)):
+            t = time_median(fn, repeats=args.repeats, warmup=5)
+            rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"],
+                         "hz": 1e3 / t["median_ms"]})
+    full = rows[-1]
+    full["vs_authors_cpu"] = AUTHORS_MS / full["median_ms"]
+    full["vs_paper_gpu"] = PAPER_GPU_MS / full["median_ms"]
+    _ = depth_to_feature_res  # depth resize is inside register(): nearest-neighbour to 64x64
+    table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "vs_authors_cpu", "vs_paper_gpu"])
+    save_results("mapping_speed", {"threads": args.threads, "repeats": args.repeats, "weights": weights,
+                                   "model": model.cfg.to_dict(), "authors_ms": AUTHORS_MS}, rows, table)
+    return {"rows": rows}

@@ -1,0 +1,78 @@
+"""Benchmark of the RNR-Map decoder F_dec: full 128x128 and 64x64 renders, 200 rays forward + backward (tracking).
+
+``python -m rnr_viz.bench render_speed [--threads 2] [--repeats 20]``. The map is built from one 10-frame sequence of
+a synthetic box room; compared with the authors' code on this CPU (27.6 s, 4.0 s, 94 ms fwd / 286 ms fwd+bwd).
+"""
+
+import argparse
+
+import numpy as np
+import torch
+
+from rnr_viz.benchmarks.common import format_table, save_results, time_median
+from rnr_viz.benchmarks.mapping_speed import load_model
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import pose2d_to_cam_torch
+from rnr_viz.training.common import SyntheticBatchSource
+
+AUTHORS_MS = {"full 128x128 render": 27600.0, "64x64 render": 4000.0, "200 rays forward": 94.0,
+              "200 rays forward + backward (pose)": 286.0,
+              "full 128x128 render, every cell observed (bound)": 27600.0}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench render_speed")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=20)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    model, weights = load_model()
+    K = Intrinsics.from_hfov(128, 128)
+    b = SyntheticBatchSource((128, 128), frames=10).sample(1, np.random.default_rng(0))
+    with torch.no_grad():
+        lat, cnt = model.build_maps(b.rgb, b.depth, b.pose, K)
+    lat, cnt = lat[0], cnt[0]
+    pose = b.pose[0, 5]
+    T = pose2d_to_cam_torch(pose)
+    idx = torch.randint(0, 128 * 128, (200,), generator=torch.Generator().manual_seed(0))
+    r = model.renderer
+
+    def full() -> None:
+        with torch.no_grad():
+            r.render_image(lat, cnt, T, K)
+
+    def half() -> None:
+        with torch.no_grad():
+            r.render_image(lat, cnt, T, K.scaled(64, 64))
+
+    def rays_fwd() -> None:
+        with torch.no_grad():
+            r.render_pixels(lat, cnt, T, K, idx)
+
+    def rays_fb() -> None:
+        p = pose.clone().requires_grad_(True)
+        out = r.render_pixels(lat, cnt, pose2d_to_cam_torch(p), K, idx)
+        (out.rgb.mean() + out.depth.mean()).backward()
+
+    g = torch.Generator().manual_seed(0)
+    lat_all = torch.nn.functional.normalize(torch.randn(lat.shape, generator=g), dim=0)
+    cnt_all = torch.ones_like(cnt)
+
+    def full_all() -> None:
+        with torch.no_grad():
+            r.render_image(lat_all, cnt_all, T, K)
+
+    with torch.no_grad():
+        _, _, op = r.render_image(lat, cnt, T, K)
+    rows = []
+    for name, fn in (("full 128x128 render", full), ("64x64 render", half), ("200 rays forward", rays_fwd),
+                     ("200 rays forward + backward (pose)", rays_fb),
+                     ("full 128x128 render, every cell observed (bound)", full_all)):
+        t = time_median(fn, repeats=args.repeats if fn is not full_all else max(5, args.repeats // 4), warmup=2)
+        rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"], "hz": 1e3 / t["median_ms"],
+                     "authors_ms": AUTHORS_MS[name], "speedup_vs_authors": AUTHORS_MS[name] / t["median_ms"]})
+    table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "authors_ms", "speedup_vs_authors"])
+    cfg = {"threads": args.threads, "repeats": args.repeats, "weights": weights, "model": model.cfg.to_dict(),
+           "observed_cells": int((cnt > 0).sum()), "mean_opacity_full_render": float(op.mean())}
+    save_results("render_speed", cfg, rows, table)
+    return {"rows": rows}

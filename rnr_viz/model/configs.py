@@ -1,0 +1,98 @@
+"""Frozen configurations of the RNR-Map autoencoder (encoder theta_enc, registration F_reg, decoder F_dec).
+
+Defaults are the measured choices documented in ``rnr_viz/model/MODEL_CARD.md``.
+"""
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from rnr_viz.conventions import LATENT_DIM, MAP_CELL_SIZE, MAP_CELLS, MAX_DEPTH
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Encoder theta_enc: RGB-D image -> per-pixel latent features at half resolution."""
+
+    in_channels: int = 4
+    """RGB + depth / max_depth."""
+    stem_channels: int = 64
+    """Channels of the first 3x3 convolution."""
+    block_channels: int = 96
+    """Channels of the down-sampling residual block (the reference uses 128; 96 measured 2x faster)."""
+    out_channels: int = LATENT_DIM
+    """Latent dimension D."""
+    max_depth: float = MAX_DEPTH
+    """Depth normaliser, metres (input channel = depth / max_depth)."""
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Map geometry shared by F_reg and F_dec."""
+
+    cells: int = MAP_CELLS
+    """Map side length Hm = Wm, cells."""
+    cell_size: float = MAP_CELL_SIZE
+    """Cell side, metres."""
+    max_depth: float = MAX_DEPTH
+    """Depth at or beyond which a pixel is not registered, metres."""
+
+
+@dataclass(frozen=True)
+class DecoderConfig:
+    """Decoder F_dec: GSN-style locally conditioned radiance field with a per-pixel colour head."""
+
+    latent_dim: int = LATENT_DIM
+    """Latent dimension D."""
+    width: int = 64
+    """Width of the modulated MLP."""
+    layers: int = 4
+    """Number of modulated linear layers."""
+    feature_dim: int = 32
+    """Accumulated per-ray feature size (input of the colour head)."""
+    head_hidden: int = 64
+    """Hidden width of the per-pixel colour head."""
+    pos_freqs: int = 6
+    """Positional-encoding frequencies of the (cell-local x, z, global height) position."""
+    dir_freqs: int = 2
+    """Positional-encoding frequencies of the view direction."""
+    samples: int = 32
+    """Samples per ray."""
+    near: float = 0.1
+    """First sample depth, metres (z-depth for camera-z = 1 directions)."""
+    far: float = 8.0
+    """Last sample depth, metres."""
+    height_scale: float = 3.0
+    """Heights in [0, height_scale] m map to [-1, 1] before the positional encoding."""
+    density_bias: float = -1.0
+    """Initial pre-softplus density offset."""
+    background: float = 0.5
+    """Grey level composited behind every ray (empty rays render this colour)."""
+    group_size: int = 8
+    """Samples evaluated per ray-marching group; rays whose transmittance fell below ``stop_transmittance`` are not
+    evaluated in later groups."""
+    stop_transmittance: float = 1e-3
+    """Early ray termination threshold."""
+
+
+@dataclass(frozen=True)
+class RNRMapConfig:
+    """The whole autoencoder."""
+
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    decoder: DecoderConfig = field(default_factory=DecoderConfig)
+    map: MapConfig = field(default_factory=MapConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "RNRMapConfig":
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
+        try:
+            return RNRMapConfig(
+                encoder=EncoderConfig(**d.get("encoder", {})),
+                decoder=DecoderConfig(**d.get("decoder", {})),
+                map=MapConfig(**d.get("map", {})),
+            )
+        except TypeError as e:
+            raise ValueError(f"bad RNRMapConfig dict: {e}") from e

@@ -1,0 +1,256 @@
+"""Decoder F_dec of RNR-Map (paper Sec. 3 / supp. A, after GSN): a locally conditioned radiance field + colour head.
+
+Per sample along a ray: the 32-d latent is looked up bilinearly at its map position (x_m, z_m) (cell centres at
+integer cell indices, :func:`bilinear_lookup`); its position is encoded as coordinates local to the nearest cell
+(scaled to [-1, 1)) plus the global height; a StyleGAN2-style modulated MLP (weights scaled by a per-sample style
+``A(latent)``, demodulated) gives a density (softplus) and a feature. Volume rendering accumulates the feature and
+the z-depth; a per-pixel colour head ``Linear(F+dir -> 64) ReLU Linear(64 -> 3) sigmoid`` turns the feature into RGB,
+composited over a grey background. Samples whose nearest cell is unobserved (count 0) or outside the map have
+density 0 and are never evaluated, so unobserved space renders empty (grey, opacity 0, depth 0).
+
+Speed choices (measured, see MODEL_CARD.md): few samples (24 stratified over [0.1, 8] m), a narrow MLP, all samples
+of all rays in one batch per marching group, rays that saturated (transmittance < 1e-3) dropped from later groups,
+the affine style computed per sample from the interpolated latent (identical to interpolating per-cell styles
+because A is linear, and cheaper than gathering 4 styles per sample).
+"""
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from jaxtyping import Float
+from torch import nn
+
+from rnr_viz.geometry.camera import Intrinsics, camera_rays_torch
+from rnr_viz.model.configs import DecoderConfig, MapConfig
+
+
+@dataclass
+class RenderOutput:
+    """Rendered rays: colour in [0, 1], expected depth (z-depth for camera-z = 1 directions, 0 when empty), opacity."""
+
+    rgb: Float[torch.Tensor, "N 3"]
+    depth: Float[torch.Tensor, "N"]
+    opacity: Float[torch.Tensor, "N"]
+
+
+@dataclass
+class PreparedMap:
+    """A map laid out for lookups: per-cell latent table and observed mask."""
+
+    table: Float[torch.Tensor, "HW D"]
+    observed: torch.Tensor  # (Hm * Wm,) bool
+    cells: int
+    cell_size: float
+
+
+def positional_encoding(x: Float[torch.Tensor, "M C"], freqs: int) -> Float[torch.Tensor, "M E"]:
+    """``[x, sin(2^k pi x), cos(2^k pi x)]`` for k < freqs, E = C * (1 + 2 freqs)."""
+    if freqs == 0:
+        return x
+    scales = (2.0 ** torch.arange(freqs, dtype=x.dtype, device=x.device)) * math.pi
+    xs = (x.unsqueeze(-1) * scales).flatten(-2)
+    return torch.cat([x, torch.sin(xs), torch.cos(xs)], -1)
+
+
+def bilinear_lookup(
+    table: Float[torch.Tensor, "HW C"], cells: int, cell_size: float, x: torch.Tensor, z: torch.Tensor
+) -> Float[torch.Tensor, "M C"]:
+    """Bilinear interpolation of a per-cell table at map positions; cell (r, c) centre = ((c-Hm/2) s, (r-Hm/2) s).
+
+    Equals ``grid_sample(align_corners=True, padding_mode='zeros')`` with grid ``(col / (W-1) * 2 - 1, ...)``;
+    differentiable w.r.t. the positions (and the table).
+    """
+    cf = x / cell_size + cells // 2
+    rf = z / cell_size + cells // 2
+    c0, r0 = torch.floor(cf).detach(), torch.floor(rf).detach()
+    fc, fr = cf - c0, rf - r0
+    out = table.new_zeros(x.shape[0], table.shape[1])
+    for dr, wr in ((0, 1.0 - fr), (1, fr)):
+        for dc, wc in ((0, 1.0 - fc), (1, fc)):
+            r, c = r0 + dr, c0 + dc
+            inb = (r >= 0) & (r < cells) & (c >= 0) & (c < cells)
+            idx = (r.clamp(0, cells - 1) * cells + c.clamp(0, cells - 1)).long()
+            out = out + (wr * wc * inb).unsqueeze(1) * table.index_select(0, idx)
+    return out
+
+
+class ModulatedMLP(nn.Module):
+    """StyleGAN2-style modulated linear layers: ``y = demod * (W (x * s)) + b``, ``demod = rsqrt((s^2) @ (W^2)^T)``."""
+
+    def __init__(self, latent_dim: int, in_dim: int, width: int, layers: int) -> None:
+        super().__init__()
+        self.dims = [in_dim] + [width] * layers
+        self.style = nn.Linear(latent_dim, sum(self.dims[:-1]))
+        nn.init.zeros_(self.style.bias)
+        with torch.no_grad():
+            self.style.weight.mul_(0.5)
+        self.weights = nn.ParameterList(
+            [nn.Parameter(torch.randn(o, i) / math.sqrt(i)) for i, o in zip(self.dims[:-1], self.dims[1:])]
+        )
+        self.biases = nn.ParameterList([nn.Parameter(torch.zeros(o)) for o in self.dims[1:]])
+
+    def forward(self, x: Float[torch.Tensor, "M I"], q: Float[torch.Tensor, "M D"]) -> Float[torch.Tensor, "M F"]:
+        styles = torch.split(self.style(q) + 1.0, self.dims[:-1], dim=1)
+        for s, W, b in zip(styles, self.weights, self.biases):
+            demod = torch.rsqrt((s * s) @ (W * W).t() + 1e-8)
+            x = F.leaky_relu(torch.addcmul(b, (x * s) @ W.t(), demod), 0.2)
+        return x
+
+
+class LatentRenderer(nn.Module):
+    """F_dec: render RGB, z-depth and opacity of arbitrary rays from a latent map (D, Hm, Wm) and counts (Hm, Wm)."""
+
+    def __init__(self, cfg: DecoderConfig = DecoderConfig(), map_cfg: MapConfig = MapConfig()) -> None:
+        super().__init__()
+        self.cfg, self.map_cfg = cfg, map_cfg
+        pos_dim = 3 * (1 + 2 * cfg.pos_freqs)
+        dir_dim = 3 * (1 + 2 * cfg.dir_freqs)
+        self.mlp = ModulatedMLP(cfg.latent_dim, pos_dim, cfg.width, cfg.layers)
+        self.out = nn.Linear(cfg.width, 1 + cfg.feature_dim)
+        self.head = nn.Sequential(
+            nn.Linear(cfg.feature_dim + dir_dim, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, 3)
+        )
+
+    def prepare(self, latent_map: Float[torch.Tensor, "D Hm Wm"], count: Float[torch.Tensor, "Hm Wm"]) -> PreparedMap:
+        D, Hm, Wm = latent_map.shape
+        if D != self.cfg.latent_dim or Hm != Wm or count.shape != (Hm, Wm):
+            raise ValueError(f"expected latent (D={self.cfg.latent_dim}, H, H) and count (H, H), got "
+                             f"{tuple(latent_map.shape)}, {tuple(count.shape)}")
+        table = latent_map.permute(1, 2, 0).reshape(Hm * Wm, D)
+        return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size)
+
+    def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Density (M,) per metre and feature (M, F) at map-frame points in observed cells."""
+        x, y, z = p.unbind(1)
+        q = bilinear_lookup(pm.table, pm.cells, pm.cell_size, x, z)
+        cf, rf = x / pm.cell_size, z / pm.cell_size
+        lx = 2.0 * (cf - torch.floor(cf + 0.5).detach())
+        lz = 2.0 * (rf - torch.floor(rf + 0.5).detach())
+        hy = y * (2.0 / self.cfg.height_scale) - 1.0
+        enc = positional_encoding(torch.stack([lx, lz, hy], 1), self.cfg.pos_freqs)
+        h = self.out(self.mlp(enc, q))
+        sigma = F.softplus(h[:, 0] + self.cfg.density_bias)
+        return sigma, h[:, 1:]
+
+    def sample_depths(self, n: int, generator: torch.Generator | None, like: torch.Tensor) -> torch.Tensor:
+        """(n, S) sample parameters: bin midpoints, or stratified jitter when a generator is given (training)."""
+        S, near, far = self.cfg.samples, self.cfg.near, self.cfg.far
+        step = (far - near) / S
+        base = near + step * torch.arange(S, dtype=like.dtype, device=like.device)
+        if generator is None:
+            return (base + 0.5 * step).expand(n, S)
+        u = torch.rand(n, S, generator=generator, device=like.device).to(like.dtype)
+        return base + u * step
+
+    def render_prepared(
+        self,
+        pm: PreparedMap,
+        origins: Float[torch.Tensor, "N 3"],
+        dirs: Float[torch.Tensor, "N 3"],
+        generator: torch.Generator | None = None,
+        group_size: int | None = None,
+    ) -> RenderOutput:
+        """Volume-render rays against a prepared map (see :meth:`render_rays`)."""
+        cfg = self.cfg
+        N = origins.shape[0]
+        t = self.sample_depths(N, generator, origins)
+        S = cfg.samples
+        G = group_size or (cfg.group_size if N >= 1024 else S)
+        norm = dirs.norm(dim=1)
+        delta = norm * ((cfg.far - cfg.near) / S)
+        trans = origins.new_ones(N)
+        acc_f = origins.new_zeros(N, cfg.feature_dim)
+        acc_d = origins.new_zeros(N)
+        for g0 in range(0, S, G):
+            alive = (trans.detach() > cfg.stop_transmittance).nonzero().squeeze(1) if g0 else None
+            if alive is not None and alive.numel() == 0:
+                break
+            sub = (lambda v: v) if alive is None else (lambda v: v.index_select(0, alive))
+            tg = sub(t[:, g0 : g0 + G])
+            o, d, tr = sub(origins), sub(dirs), sub(trans)
+            pts = o.unsqueeze(1) + tg.unsqueeze(-1) * d.unsqueeze(1)  # (Na, G, 3)
+            col = torch.floor(pts[..., 0].detach() / pm.cell_size + 0.5).long() + pm.cells // 2
+            row = torch.floor(pts[..., 2].detach() / pm.cell_size + 0.5).long() + pm.cells // 2
+            inb = (row >= 0) & (row < pm.cells) & (col >= 0) & (col < pm.cells)
+            obs = inb & pm.observed[(row.clamp(0, pm.cells - 1) * pm.cells + col.clamp(0, pm.cells - 1))]
+            ri, gi = obs.nonzero(as_tuple=True)
+            if ri.numel() == 0:
+                continue
+            sigma, feat = self.field(pm, pts[ri, gi])
+            Na, Gc = tg.shape
+            tau = tg.new_zeros(Na, Gc).index_put((ri, gi), sigma * sub(delta)[ri])
+            fd = tg.new_zeros(Na, Gc, cfg.feature_dim).index_put((ri, gi), feat)
+            csum = torch.cumsum(tau, 1)
+            w = tr.unsqueeze(1) * (torch.exp(tau - csum) - torch.exp(-csum))  # T_i * (1 - exp(-tau_i))
+            df = (w.unsqueeze(-1) * fd).sum(1)
+            dd = (w * tg).sum(1)
+            tr_new = tr * torch.exp(-csum[:, -1])
+            if alive is None:
+                acc_f, acc_d, trans = acc_f + df, acc_d + dd, tr_new
+            else:
+                acc_f = acc_f.index_add(0, alive, df)
+                acc_d = acc_d.index_add(0, alive, dd)
+                trans = trans.index_copy(0, alive, tr_new)
+        opacity = 1.0 - trans
+        dpe = positional_encoding(dirs / norm.unsqueeze(1), cfg.dir_freqs)
+        rgb_fg = torch.sigmoid(self.head(torch.cat([acc_f, dpe], 1)))
+        rgb = opacity.unsqueeze(1) * rgb_fg + (1.0 - opacity.unsqueeze(1)) * cfg.background
+        return RenderOutput(rgb, acc_d, opacity)
+
+    def render_rays(
+        self,
+        latent_map: Float[torch.Tensor, "D Hm Wm"],
+        count: Float[torch.Tensor, "Hm Wm"],
+        origins: Float[torch.Tensor, "N 3"],
+        dirs: Float[torch.Tensor, "N 3"],
+        generator: torch.Generator | None = None,
+    ) -> RenderOutput:
+        """Render rays given in the map frame (heights above the floor).
+
+        ``dirs`` should have camera-frame z = 1 (``R_map_cam @ (x, y, 1)``, what :func:`camera_rays_map` gives): the
+        ray parameter, the sample range [near, far] and the returned depth are then z-depths. With unit ``dirs`` they
+        are distances along the ray. ``generator`` switches on stratified jitter (training).
+        """
+        return self.render_prepared(self.prepare(latent_map, count), origins, dirs, generator)
+
+    def render_pixels(
+        self,
+        latent_map: Float[torch.Tensor, "D Hm Wm"],
+        count: Float[torch.Tensor, "Hm Wm"],
+        T_map_cam: Float[torch.Tensor, "4 4"],
+        K: Intrinsics,
+        pixel_idx: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> RenderOutput:
+        """Render pixels (flat indices ``v * W + u``) of a camera; differentiable w.r.t. ``T_map_cam`` (tracking)."""
+        o, d = camera_rays_map(T_map_cam, K, pixel_idx)
+        return self.render_rays(latent_map, count, o, d, generator)
+
+    def render_image(
+        self,
+        latent_map: Float[torch.Tensor, "D Hm Wm"],
+        count: Float[torch.Tensor, "Hm Wm"],
+        T_map_cam: Float[torch.Tensor, "4 4"],
+        K: Intrinsics,
+        chunk: int = 1024,
+    ) -> tuple[Float[torch.Tensor, "H W 3"], Float[torch.Tensor, "H W"], Float[torch.Tensor, "H W"]]:
+        """Render a whole image: ``(rgb (H,W,3), z-depth (H,W), opacity (H,W))`` (wrap in no_grad for speed)."""
+        pm = self.prepare(latent_map, count)
+        o, d = camera_rays_map(T_map_cam, K)
+        outs = [self.render_prepared(pm, o[i : i + chunk], d[i : i + chunk]) for i in range(0, o.shape[0], chunk)]
+        H, W = K.hw
+        rgb = torch.cat([r.rgb for r in outs]).view(H, W, 3)
+        return rgb, torch.cat([r.depth for r in outs]).view(H, W), torch.cat([r.opacity for r in outs]).view(H, W)
+
+
+def camera_rays_map(
+    T_map_cam: Float[torch.Tensor, "4 4"], K: Intrinsics, pixel_idx: torch.Tensor | None = None
+) -> tuple[Float[torch.Tensor, "N 3"], Float[torch.Tensor, "N 3"]]:
+    """Map-frame origins and directions (camera-frame z = 1) of all pixels, or of flat ``pixel_idx`` (row-major)."""
+    rays = camera_rays_torch(K, T_map_cam.device).to(T_map_cam.dtype).reshape(-1, 3)
+    if pixel_idx is not None:
+        rays = rays.index_select(0, pixel_idx.reshape(-1).long())
+    dirs = rays @ T_map_cam[:3, :3].t()
+    return T_map_cam[:3, 3].expand_as(dirs), dirs

@@ -1,0 +1,98 @@
+"""F_dec: shapes, empty map renders empty, bilinear lookup, gradient w.r.t. the camera pose."""
+
+import torch
+import torch.nn.functional as F
+
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import pose2d_to_cam_torch
+from rnr_viz.model.configs import DecoderConfig, MapConfig
+from rnr_viz.model.decoder import LatentRenderer, bilinear_lookup, camera_rays_map
+
+MAP = MapConfig(cells=32)
+
+
+def _renderer(**kw) -> LatentRenderer:
+    torch.manual_seed(0)
+    return LatentRenderer(DecoderConfig(**kw), MAP)
+
+
+def _room_map(D: int = 32, cells: int = 32) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    lat = F.normalize(torch.randn(D, cells, cells, generator=g), dim=0)
+    cnt = torch.zeros(cells, cells)
+    cnt[4:28, 4:28] = 3.0
+    return lat * (cnt > 0), cnt
+
+
+def test_bilinear_lookup_cell_centres_and_grid_sample():
+    cells, s = 8, 0.25
+    table = torch.arange(cells * cells * 2, dtype=torch.float32).view(cells * cells, 2)
+    r, c = torch.tensor([0, 3, 7]), torch.tensor([0, 5, 2])
+    x, z = (c - cells // 2) * s, (r - cells // 2) * s
+    out = bilinear_lookup(table, cells, s, x.float(), z.float())
+    assert torch.equal(out, table[r * cells + c])
+    g = torch.Generator().manual_seed(0)
+    xs, zs = torch.rand(50, generator=g) * 2.4 - 1.2, torch.rand(50, generator=g) * 2.4 - 1.2
+    ours = bilinear_lookup(table, cells, s, xs, zs)
+    img = table.view(cells, cells, 2).permute(2, 0, 1).unsqueeze(0)
+    col, row = xs / s + cells // 2, zs / s + cells // 2
+    grid = torch.stack([col / (cells - 1) * 2 - 1, row / (cells - 1) * 2 - 1], -1).view(1, 1, -1, 2)
+    ref = F.grid_sample(img, grid, align_corners=True, padding_mode="zeros")[0, :, 0].t()
+    assert torch.allclose(ours, ref, atol=1e-4)
+
+
+def test_render_shapes_and_image():
+    r = _renderer()
+    lat, cnt = _room_map()
+    K = Intrinsics.from_hfov(8, 8)
+    T = pose2d_to_cam_torch(torch.tensor([0.0, 0.0, 0.3]))
+    with torch.no_grad():
+        rgb, depth, op = r.render_image(lat, cnt, T, K, chunk=20)
+        px = r.render_pixels(lat, cnt, T, K, torch.tensor([0, 9, 63]))
+    assert rgb.shape == (8, 8, 3) and depth.shape == (8, 8) and op.shape == (8, 8)
+    assert px.rgb.shape == (3, 3) and px.depth.shape == (3,) and px.opacity.shape == (3,)
+    assert ((rgb >= 0) & (rgb <= 1)).all() and (op >= 0).all() and (op <= 1).all()
+    assert torch.allclose(px.rgb, rgb.view(-1, 3)[[0, 9, 63]], atol=1e-5)
+    assert op.mean() > 0.1  # observed cells produce density
+
+
+def test_empty_map_renders_empty_grey():
+    r = _renderer()
+    lat, cnt = torch.randn(32, 32, 32), torch.zeros(32, 32)
+    T = pose2d_to_cam_torch(torch.tensor([0.0, 0.0, 0.0]))
+    rgb, depth, op = r.render_image(lat, cnt, T, Intrinsics.from_hfov(6, 6))
+    assert torch.all(op == 0) and torch.all(depth == 0)
+    assert torch.allclose(rgb, torch.full_like(rgb, 0.5))
+
+
+def test_grouped_marching_matches_single_group():
+    r = _renderer(stop_transmittance=0.0)
+    lat, cnt = _room_map()
+    o, d = camera_rays_map(pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5])), Intrinsics.from_hfov(6, 6))
+    pm = r.prepare(lat, cnt)
+    a = r.render_prepared(pm, o, d, group_size=24)
+    b = r.render_prepared(pm, o, d, group_size=5)
+    assert torch.allclose(a.rgb, b.rgb, atol=1e-5) and torch.allclose(a.depth, b.depth, atol=1e-4)
+
+
+def test_pose_gradient_finite_nonzero_and_matches_finite_difference():
+    r = _renderer().double()
+    lat, cnt = _room_map()
+    lat = lat.double()
+    K = Intrinsics.from_hfov(16, 16)
+    idx = torch.arange(0, 256, 7)
+
+    def loss(p: torch.Tensor) -> torch.Tensor:
+        out = r.render_pixels(lat, cnt, pose2d_to_cam_torch(p), K, idx)
+        return out.rgb.sum() + 0.1 * out.depth.sum()
+
+    pose = torch.tensor([0.03, -0.02, 0.2], dtype=torch.float64, requires_grad=True)
+    loss(pose).backward()
+    grad = pose.grad
+    assert torch.isfinite(grad).all() and grad.abs().sum() > 0
+    # central difference on yaw (smooth direction: tiny step so no sample crosses a cell boundary)
+    eps = 1e-7
+    e = torch.tensor([0.0, 0.0, eps], dtype=torch.float64)
+    with torch.no_grad():
+        fd = (loss(pose + e) - loss(pose - e)) / (2 * eps)
+    assert abs(float(fd) - float(grad[2])) <= 0.05 * abs(float(fd)) + 1e-3
