@@ -72,21 +72,27 @@ class RandomConfig:
     """Parameters of :class:`RandomAgent`."""
 
     p_forward: float = 0.6
-    """Probability of MOVE_FORWARD; the rest is split evenly between TURN_LEFT and TURN_RIGHT."""
+    """Probability of MOVE_FORWARD among the moves; the rest is split evenly between TURN_LEFT and TURN_RIGHT."""
+    p_stop: float = 0.01
+    """Probability of STOP at each step (0.01: about 100 steps per episode on average), so both success rules can
+    count a lucky stop; 0 gives a walk that always runs to the step limit."""
     seed: int = 0
     """Seed of the agent's generator (re-seeded per episode from (seed, episode_id))."""
 
 
 class RandomAgent:
-    """Uniform-ish random walk: MOVE_FORWARD with probability 0.6, TURN_LEFT / TURN_RIGHT 0.2 each.
+    """Random walk: STOP with probability ``p_stop``, else MOVE_FORWARD with probability 0.6 and TURN_LEFT /
+    TURN_RIGHT 0.2 each.
 
-    It never calls STOP, so every episode runs to the step limit: its Habitat-rule success is 0 by construction and
-    its NRNS-rule success is 0 too (NRNS requires fewer than 500 steps). Its final distance and soft-SPL are the
-    informative numbers. The action stream of an episode depends only on ``seed`` and the episode id.
+    With ``p_stop = 0`` it never stops, so every episode runs to the step limit and both success rules give 0 by
+    construction (NRNS requires fewer than 500 steps). The action stream of an episode depends only on ``seed`` and
+    the episode id.
     """
 
     def __init__(self, cfg: RandomConfig | None = None) -> None:
         self.cfg = cfg or RandomConfig()
+        if not 0.0 <= self.cfg.p_stop <= 1.0:
+            raise ValueError(f"p_stop must be in [0, 1], got {self.cfg.p_stop}")
         if not 0.0 <= self.cfg.p_forward <= 1.0:
             raise ValueError(f"p_forward must be in [0, 1], got {self.cfg.p_forward}")
         self._rng: np.random.Generator | None = None
@@ -98,6 +104,8 @@ class RandomAgent:
     def act(self, obs: Observation) -> Action:
         if self._rng is None:
             raise RuntimeError("RandomAgent.act called before reset")
+        if self.cfg.p_stop > 0 and self._rng.random() < self.cfg.p_stop:
+            return Action.STOP
         p = self.cfg.p_forward
         choice = self._rng.choice(3, p=[p, (1 - p) / 2, (1 - p) / 2])
         return (Action.MOVE_FORWARD, Action.TURN_LEFT, Action.TURN_RIGHT)[int(choice)]

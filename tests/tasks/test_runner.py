@@ -59,15 +59,15 @@ def test_one_record_per_action_until_stop(grid) -> None:
 
 
 def test_step_limit(grid) -> None:
-    recs = list(step_episode(FakeSim(grid), RandomAgent(), EPISODE, default_measures(max_steps=7), max_steps=7))
+    recs = list(step_episode(FakeSim(grid), RandomAgent(RandomConfig(p_stop=0.0)), EPISODE, default_measures(max_steps=7), max_steps=7))
     assert len(recs) == 7 and recs[-1].done and all(r.action != Action.STOP for r in recs)
     assert recs[-1].measures["success_nrns"] == 0.0
-    res = run_episode(FakeSim(grid), RandomAgent(), EPISODE, max_steps=7)
+    res = run_episode(FakeSim(grid), RandomAgent(RandomConfig(p_stop=0.0)), EPISODE, max_steps=7)
     assert res.steps == 7 and not res.stopped and res.success_habitat == 0.0
 
 
 def test_random_agent_is_seeded_and_forward_biased() -> None:
-    a, b = RandomAgent(RandomConfig(seed=3)), RandomAgent(RandomConfig(seed=3))
+    a, b = RandomAgent(RandomConfig(seed=3, p_stop=0.0)), RandomAgent(RandomConfig(seed=3, p_stop=0.0))
     a.reset(EPISODE, None, None)
     b.reset(EPISODE, None, None)
     xs = [a.act(None) for _ in range(3000)]
@@ -76,6 +76,9 @@ def test_random_agent_is_seeded_and_forward_biased() -> None:
     assert np.mean([x == Action.MOVE_FORWARD for x in xs]) == pytest.approx(0.6, abs=0.03)
     with pytest.raises(RuntimeError, match="before reset"):
         RandomAgent().act(None)
+    c = RandomAgent(RandomConfig(seed=3, p_stop=0.05))
+    c.reset(EPISODE, None, None)
+    assert np.mean([c.act(None) == Action.STOP for _ in range(4000)]) == pytest.approx(0.05, abs=0.01)
 
 
 def test_oracle_succeeds_with_sliding_simulator() -> None:

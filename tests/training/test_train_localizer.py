@@ -1,0 +1,83 @@
+"""F_loc training: pair sampler rules and the CLI end to end (checkpoint, log, curve, resume) on box-room data."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
+from rnr_viz.model.localizer import load_localizer
+from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
+from rnr_viz.scene.renderer import Renderer
+from rnr_viz.train import main as train_main
+from rnr_viz.training.common import random_walk
+from rnr_viz.training.data import Trajectories, save_trajectories
+from rnr_viz.training.loc_data import LocDataConfig, LocSampler
+
+
+def _trajectories(box_room, n: int = 2, steps: int = 24) -> Trajectories:
+    K = Intrinsics.from_hfov(32, 32)
+    r = Renderer(box_room, K)
+    rng = np.random.default_rng(0)
+    lo, hi = box_room.bounds()
+    free = lambda x, z: lo[0] + 0.5 < x < hi[0] - 0.5 and lo[2] + 0.5 < z < hi[2] - 0.5  # noqa: E731
+    rgb, depth, pose = [], [], []
+    for _ in range(n):
+        start = Pose2D(float((lo[0] + hi[0]) / 2), float((lo[2] + hi[2]) / 2), float(rng.uniform(-3, 3)))
+        poses = random_walk(rng, steps, free, start)
+        outs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
+        rgb.append(np.stack([o.rgb for o in outs]))
+        depth.append(np.stack([o.depth for o in outs]))
+        pose.append(np.stack([p.as_array() for p in poses]))
+    return Trajectories(np.stack(rgb), np.stack(depth).astype(np.float16), np.stack(pose).astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def tiny_model() -> RNRMap:
+    torch.manual_seed(0)
+    return RNRMap(RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))).eval()
+
+
+@pytest.mark.parametrize("variant", ["loc", "nav"])
+def test_sampler_targets(box_room, tiny_model, variant):
+    traj = _trajectories(box_room)
+    s = LocSampler([traj], tiny_model, LocDataConfig(variant=variant, queries_per_map=6, nav_min_dist=0.2))
+    b = s.sample(2, np.random.default_rng(1))
+    assert b.map_lat.shape[0] == 2 and b.q_lat.shape[0] == 12 and b.map_idx.tolist() == [0] * 6 + [1] * 6
+    assert torch.allclose(b.e_gt.sum((1, 2)), torch.ones(12), atol=1e-5)
+    obs = b.map_cnt[b.map_idx] > 0
+    assert float(b.e_gt[~obs].sum()) == 0.0
+    rc = b.true_xz.flip(1) / 0.25 + 64
+    if variant == "loc":
+        assert torch.allclose(b.target_rc, rc)
+    else:  # the target is an observed cell (the nearest one to the true position)
+        t = b.target_rc.long()
+        assert bool(obs[torch.arange(12), t[:, 0], t[:, 1]].all())
+    assert float(b.yaw.abs().max()) <= math.pi + 1e-6
+
+
+def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model):
+    traj = _trajectories(box_room)
+    for split, seed in (("train", 1000), ("val", 2000)):
+        save_trajectories(traj, tmp_path / "data" / split / f"apt_{seed}", {})
+    ae = save_checkpoint(tiny_model, tmp_path / "ae.pt")
+    out = tmp_path / "run"
+    args = ["localizer", "--variant", "nav", "--steps", "2", "--maps-per-step", "1", "--queries-per-map", "2",
+            "--val-every", "2", "--val-maps", "1", "--ckpt-every", "1", "--log-every", "1", "--out-dir", str(out),
+            "--autoencoder", str(ae), "--data-root", str(tmp_path / "data"), "--scene-limit", "1",
+            "--model.widths", "8", "8", "8", "--model.feat-dim", "8", "--threads", "1"]
+    assert train_main(args) == 0
+    for name in ("ckpt_latest.pt", "localizer.pt", "log.jsonl", "loss_curve.png", "config.json"):
+        assert (out / name).is_file(), name
+    loc = load_localizer(out / "localizer.pt")
+    assert loc.cfg.widths == (8, 8, 8)
+    recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
+    assert any("val_r050" in r for r in recs)
+    args[args.index("--steps") + 1] = "3"
+    assert train_main(args) == 0
+    steps = [json.loads(l)["step"] for l in (out / "log.jsonl").read_text().splitlines() if '"loss"' in l]
+    assert steps == [1, 2, 3]  # resumed from step 2
