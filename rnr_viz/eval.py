@@ -1,7 +1,11 @@
 """CLI: evaluate an image-goal agent on an episode file and print the per-split table (RNR-Map Table 1 protocol).
 
-``python -m rnr_viz.eval --agent oracle|random --episodes episodes/test.json.gz [--noise] [--limit N]
-[--out benchmarks/results/eval_<agent>.json]``
+``python -m rnr_viz.eval --agent oracle|random|rnr|rnr_no_latent|rnr_latent_only|rnr_no_track|frontier
+--episodes episodes/test.json.gz [--noise] [--limit N] [--workers N] [--out benchmarks/results/eval_<agent>.json]``
+
+Episodes are independent jobs run by an :class:`EpisodeExecutor` (in-process, or a process pool with one
+torch thread per worker); each result is appended to ``<out stem>.episodes.jsonl`` as it finishes, and a rerun skips
+the episodes already there (``--no-resume`` starts afresh).
 
 The summary (per split) goes to ``--out`` through ``benchmarks.common.save_results``; per-episode results go
 next to it as ``<out stem>.episodes.json.gz``. Agents are built by name from :data:`AGENTS` (a later RNR-Map agent
@@ -14,7 +18,9 @@ import zlib
 import json
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Protocol
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -45,6 +51,18 @@ class EvalConfig:
     """Seed of the simulator's noise streams and of stochastic agents."""
     render: bool = False
     """Render observations even if the agent does not need images (agents that need them always get them)."""
+    workers: int = 1
+    """Parallel worker processes (one torch thread each); 1 runs in this process."""
+    resume: bool = True
+    """Skip episodes already in the per-episode JSONL (an interrupted run continues); False starts it afresh."""
+    jsonl: Path | None = None
+    """Per-episode results, appended as episodes finish (default: <out stem>.episodes.jsonl)."""
+    weights: Path | None = None
+    """RNR-Map autoencoder checkpoint for the rnr / frontier agents (default rnr_viz/weights/autoencoder.pt)."""
+    localizer_weights: Path | None = None
+    """nav F_loc checkpoint (default rnr_viz/weights/localizer_nav.pt; missing = latent score off, logged)."""
+    stopper_weights: Path | None = None
+    """F_stop checkpoint (default rnr_viz/weights/stopper.pt; missing = last mile tried every step, logged)."""
 
 
 @dataclass(frozen=True)
@@ -55,9 +73,20 @@ class AgentSpec:
     needs_images: bool
 
 
+def _nav_agent(variant: str) -> Callable[[object, EvalConfig], Agent]:
+    def make(sim, cfg: EvalConfig) -> Agent:
+        from rnr_viz.navigation.nav_factory import make_nav_agent
+
+        return make_nav_agent(variant, cfg.weights, cfg.localizer_weights, cfg.stopper_weights, cfg.noise, cfg.seed)
+
+    return make
+
+
 AGENTS: dict[str, AgentSpec] = {
     "oracle": AgentSpec(lambda sim, cfg: OracleAgent(sim), needs_images=False),
     "random": AgentSpec(lambda sim, cfg: RandomAgent(RandomConfig(seed=cfg.seed)), needs_images=False),
+    **{name: AgentSpec(_nav_agent(name), needs_images=True)
+       for name in ("rnr", "rnr_no_latent", "rnr_latent_only", "rnr_no_track", "frontier")},
 }
 """Agent factories by name."""
 
@@ -116,6 +145,102 @@ def run_one(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> EpisodeRe
     return run_episode(sim, agent, episode, max_steps=cfg.max_steps)
 
 
+# ----------------------------------------------------------------------------------------------- parallel, resumable
+
+
+class EpisodeExecutor(Protocol):
+    """Runs independent episode jobs and yields their results as they finish (any order). A cluster engine (e.g. a
+    Ray executor calling :func:`run_one` remotely) only has to implement this."""
+
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]: ...
+
+
+class SerialExecutor:
+    """Every episode in this process, in order, on one shared :class:`SimulatorPool`."""
+
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]:
+        pool = SimulatorPool(cfg)
+        for e in episodes:
+            yield run_one(e, cfg, pool)
+
+
+_WORKER: dict[str, object] = {}
+"""Per-worker-process state (its SimulatorPool), set by the pool initializer; empty in the parent process."""
+
+
+def _init_worker(cfg: EvalConfig) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER["pool"] = SimulatorPool(cfg)
+    _WORKER["cfg"] = cfg
+
+
+def _run_in_worker(episode: Episode) -> EpisodeResult:
+    return run_one(episode, _WORKER["cfg"], _WORKER["pool"])  # type: ignore[arg-type]
+
+
+class ProcessExecutor:
+    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes, one torch thread each; each worker
+    keeps its own simulators (scenes load once per worker)."""
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = workers
+
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]:
+        with ProcessPoolExecutor(self.workers, initializer=_init_worker, initargs=(cfg,)) as ex:
+            futures = [ex.submit(_run_in_worker, e) for e in episodes]
+            for f in as_completed(futures):
+                yield f.result()
+
+
+def make_executor(workers: int) -> EpisodeExecutor:
+    """SerialExecutor for 1 worker, else a ProcessExecutor."""
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    return SerialExecutor() if workers == 1 else ProcessExecutor(workers)
+
+
+def read_results_jsonl(path: Path) -> list[EpisodeResult]:
+    """Results already appended to a per-episode JSONL (missing file: none; a torn last line is ignored)."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(EpisodeResult(**json.loads(line)))
+        except (json.JSONDecodeError, TypeError):
+            continue  # a line cut by an interruption
+    return rows
+
+
+def run_resumable(episodes: list[Episode], cfg: EvalConfig, executor: EpisodeExecutor, jsonl: Path,
+                  progress: Callable[[int], object] | None = None) -> list[EpisodeResult]:
+    """Run the episodes not yet in ``jsonl``, appending each result as it finishes; returns all results of
+    ``episodes`` (earlier ones included) in episode order."""
+    jsonl = Path(jsonl)
+    jsonl.parent.mkdir(parents=True, exist_ok=True)
+    wanted = {e.episode_id for e in episodes}
+    done = {r.episode_id: r for r in read_results_jsonl(jsonl) if r.episode_id in wanted}
+    todo = [e for e in episodes if e.episode_id not in done]
+    if progress is not None and done:
+        progress(len(done))
+    torn = jsonl.is_file() and jsonl.stat().st_size > 0 and not jsonl.read_bytes().endswith(b"\n")
+    with open(jsonl, "a") as f:
+        if torn:
+            f.write("\n")  # close a line cut by an interruption (it is skipped when read)
+        for r in executor.run(todo, cfg):
+            f.write(json.dumps(result_to_dict(r)) + "\n")
+            f.flush()
+            done[r.episode_id] = r
+            if progress is not None:
+                progress(1)
+    return [done[e.episode_id] for e in episodes if e.episode_id in done]
+
+
 def main(cfg: EvalConfig) -> dict:
     from tqdm import tqdm
 
@@ -125,20 +250,27 @@ def main(cfg: EvalConfig) -> dict:
     episodes = load_episodes(cfg.episodes)[: cfg.limit]
     if not episodes:
         raise ValueError(f"{cfg.episodes}: no episodes to evaluate")
-    pool = SimulatorPool(cfg)
+    out = cfg.out or Path("benchmarks/results") / f"eval_{cfg.agent}{'_noise' if cfg.noise else ''}.json"
+    jsonl = cfg.jsonl or out.with_name(out.name.removesuffix(".json") + ".episodes.jsonl")
+    if not cfg.resume and jsonl.exists():
+        jsonl.unlink()
+    done_before = len({r.episode_id for r in read_results_jsonl(jsonl)} & {e.episode_id for e in episodes})
     t0 = time.perf_counter()
-    results = [run_one(e, cfg, pool) for e in tqdm(episodes, desc=f"eval {cfg.agent}", unit="ep")]
+    with tqdm(total=len(episodes), desc=f"eval {cfg.agent}", unit="ep") as bar:
+        results = run_resumable(episodes, cfg, make_executor(cfg.workers), jsonl, progress=bar.update)
     seconds = time.perf_counter() - t0
     table = results_table(results)
-    table += (f"\nagent {cfg.agent} | noise {'on' if cfg.noise else 'off'} | {len(results)} episodes | "
-              f"{seconds:.1f} s ({seconds / len(results):.2f} s per episode)")
-    out = cfg.out or Path("benchmarks/results") / f"eval_{cfg.agent}{'_noise' if cfg.noise else ''}.json"
+    ran = max(1, len(results) - done_before)
+    table += (f"\nagent {cfg.agent} | noise {'on' if cfg.noise else 'off'} | {len(results)} episodes "
+              f"({done_before} resumed) | {seconds:.1f} s ({seconds / ran:.2f} s per new episode, "
+              f"{cfg.workers} workers)")
     per_episode = out.with_name(out.name.removesuffix(".json") + ".episodes.json.gz")
     per_episode.parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(per_episode, "wt", encoding="utf-8") as f:
         json.dump([result_to_dict(r) for r in results], f)
     payload = {"summary": evaluate(results), "seconds": seconds, "n_episodes": len(results),
-               "per_episode_file": per_episode.as_posix()}
+               "resumed_episodes": done_before, "per_episode_file": per_episode.as_posix(),
+               "per_episode_jsonl": jsonl.as_posix()}
     config = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}
     save_results(out.name.removesuffix(".json"), config, payload, table, out_dir=out.parent)
     return payload

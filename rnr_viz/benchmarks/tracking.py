@@ -1,0 +1,155 @@
+"""Benchmark of camera tracking F_track + mapping (paper supp. D.1, Table loc_exp (a)) against raw odometry.
+
+Trajectories in the test scenes with ANS actuation and odometry noise on: the agent walks a shortest-path follower
+to a chain of random goals (as ``training.data.record_trajectory``; the follower reads the true pose only to choose
+actions). Estimates are in the map frame anchored at the first pose: raw = composed noisy odometry; tracked =
+:class:`rnr_viz.model.tracker.TrackedMapper` (odometry -> F_track -> F_map). Metrics per trajectory, averaged: ATE
+RMSE unaligned and after rigid 2-D (Horn / Umeyama) alignment, heading RMSE; time per step of tracking + mapping.
+``python -m rnr_viz.bench tracking [--trajectories 100 --steps 300 --workers 2]`` (workers run 1 torch thread each).
+"""
+
+import argparse
+import functools
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from rnr_viz.benchmarks._locbench import FIG_DIR, ate
+from rnr_viz.benchmarks.common import format_table, save_results
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
+from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig
+from rnr_viz.scene.types import Action
+
+
+@functools.lru_cache(maxsize=1)
+def _model(path: str):
+    return load_checkpoint(path)
+
+
+@functools.lru_cache(maxsize=2)
+def _simulator(scene_seed: int):
+    from rnr_viz.scene.mesh_io import load_scene
+    from rnr_viz.scene.simulator import SimConfig, Simulator
+    from rnr_viz.scene.splits import scene_path
+
+    cfg = SimConfig(actuation_noise=True, odometry_noise=True)
+    return Simulator(load_scene(scene_path("test", scene_seed)), cfg)
+
+
+def _actions(sim, rng: np.random.Generator):
+    """Endless actions of the random goal-chain walk."""
+    from rnr_viz.navigation.shortest_path import ShortestPathFollower
+    from rnr_viz.training.data import TrajectoryConfig, _next_goal
+
+    tcfg = TrajectoryConfig()
+    while True:
+        goal = _next_goal(sim, rng, tcfg)
+        if goal is None:
+            yield from [Action.TURN_LEFT] * 6
+            continue
+        follower = ShortestPathFollower(sim.nav_grid, goal)
+        for _ in range(200):
+            a = follower.next_action(sim.pose)
+            if a == Action.STOP:
+                break
+            yield a
+
+
+def run_trajectory(job: tuple[int, int, int, dict, str, int]) -> dict:
+    """One noisy trajectory: GT, raw-odometry and tracked map-frame poses and per-step times."""
+    scene_seed, idx, steps, tcfg, ae_path, seed = job
+    torch.set_num_threads(1)
+    model, sim = _model(ae_path), _simulator(scene_seed)
+    sim.reseed([seed, scene_seed, idx])
+    rng = np.random.default_rng([seed, scene_seed, idx])
+    obs = sim.reset(sim.sample_navigable_pose(rng, min_clearance=0.3))
+    gt0 = obs.gt_pose
+    mapper = TrackedMapper(model, Tracker(model, TrackerConfig(**tcfg)))
+    mapper.reset(obs.rgb, obs.depth)
+    odo = Pose2D.identity()
+    gt, raw, est, ms, skipped = [np.zeros(3)], [np.zeros(3)], [np.zeros(3)], [], 0
+    for _, action in zip(range(steps - 1), _actions(sim, rng)):
+        obs = sim.step(action)
+        odo = odo.compose(Pose2D.from_odometry(*obs.odometry))
+        t0 = time.perf_counter()
+        p = mapper.step(obs.rgb, obs.depth, obs.odometry)
+        ms.append((time.perf_counter() - t0) * 1e3)
+        skipped += int(mapper.last_info is None or mapper.last_info.skipped)
+        gt.append(obs.gt_pose.relative_to(gt0).as_array())
+        raw.append(odo.as_array())
+        est.append(p.as_array())
+    return {"scene": scene_seed, "idx": idx, "gt": np.stack(gt), "raw": np.stack(raw), "est": np.stack(est),
+            "ms": ms, "skipped": skipped}
+
+
+def trajectory_figure(results: list[dict], path: Path, n: int = 3, size: int = 320) -> Path:
+    """GT (green), raw odometry (red) and tracked (blue) paths of the first n trajectories, one panel each."""
+    panels = []
+    for r in results[:n]:
+        pts = np.concatenate([r["gt"][:, :2], r["raw"][:, :2], r["est"][:, :2]])
+        lo, hi = pts.min(0) - 0.5, pts.max(0) + 0.5
+        s = (size - 20) / float(max(hi - lo))
+        img = np.full((size, size, 3), 255, np.uint8)
+        for key, col in (("gt", (0, 160, 0)), ("raw", (0, 0, 220)), ("est", (220, 90, 0))):
+            p = ((r[key][:, :2] - lo) * s + 10).astype(np.int32)
+            cv2.polylines(img, [p], False, col, 1, cv2.LINE_AA)
+        m = ate(r["est"], r["gt"])["ate_m"], ate(r["raw"], r["gt"])["ate_m"]
+        cv2.putText(img, f"ATE tracked {m[0]:.2f} m, odometry {m[1]:.2f} m", (6, 14), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4, (0, 0, 0), 1)
+        panels.append(img)
+    fig = np.concatenate(panels, 1) if panels else np.zeros((size, size, 3), np.uint8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench tracking")
+    ap.add_argument("--trajectories", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--pixels", type=int, default=TrackerConfig.pixels)
+    ap.add_argument("--iterations", type=int, default=TrackerConfig.iterations)
+    ap.add_argument("--lr", type=float, default=TrackerConfig.lr)
+    ap.add_argument("--yaw-scale", type=float, default=TrackerConfig.yaw_scale)
+    ap.add_argument("--autoencoder", default="")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--results-dir", default=None)
+    ap.add_argument("--figure-dir", default=str(FIG_DIR))
+    a = ap.parse_args(argv)
+    from rnr_viz.scene.splits import split_seeds
+
+    ae = a.autoencoder or str(default_weights_path())
+    tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale))
+    scenes = split_seeds("test")
+    jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed) for i in range(a.trajectories)]
+    jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
+    t0 = time.perf_counter()
+    if a.workers > 1:
+        with ProcessPoolExecutor(a.workers) as pool:
+            res = list(pool.map(run_trajectory, jobs))
+    else:
+        res = [run_trajectory(j) for j in jobs]
+    res.sort(key=lambda r: r["idx"])
+    rows = []
+    for name, key in (("raw odometry", "raw"), ("F_track + mapping", "est")):
+        m = [ate(r[key], r["gt"]) for r in res]
+        row = {"method": name, "trajectories": len(res), "steps": a.steps,
+               **{k: float(np.mean([x[k] for x in m])) for k in m[0]}}
+        if key == "est":
+            ms = np.concatenate([r["ms"] for r in res])
+            row.update(ms_per_step=float(np.median(ms)), hz=1e3 / float(np.median(ms)),
+                       skipped_frac=float(sum(r["skipped"] for r in res) / max(1, len(ms))))
+        rows.append(row)
+    fig = trajectory_figure(res, Path(a.figure_dir) / "tracking.png")
+    table = format_table(rows, ["method", "trajectories", "steps", "ate_m", "ate_aligned_m", "heading_rmse_deg",
+                                "ms_per_step", "hz", "skipped_frac"])
+    save_results("tracking", {**vars(a), "tracker": tcfg, "wall_s": time.perf_counter() - t0, "figure": str(fig)},
+                 rows, table, a.results_dir)
+    return {"rows": rows}

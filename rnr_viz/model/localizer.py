@@ -1,0 +1,389 @@
+"""Image-based localization F_loc of RNR-Map (paper Sec. 4.1, eq. F_loc; supp. C):
+``F_loc(m, m_trg) = F_E(Conv(F_k(m), {Rot_r(F_q(m_trg))}_r))``.
+
+* F_k, F_q: two small U-Nets (widths 32 -> 64 -> 64, batch norm, bilinear up-sampling; the authors' are
+  32 -> 256, 17 M parameters together with the heads) with an identity-initialised 1x1 skip and a zero-initialised
+  last layer, so an untrained F_loc is the raw latent correlation. Their outputs are zeroed on unobserved cells, so the
+  correlation only sums over cells observed in both maps.
+* Conv: the R rotated query maps (R = 18 by default, 20 deg apart; the paper's 36 is a config value) (:mod:`rnr_viz.model.query`) cross-correlated with the key map, 'same' padding,
+  computed with real FFTs (the key map's transform once, summed over channels by a complex batched matmul); divided by
+  the number of observed query cells. Output (N, R, Hm, Wm); channel r = query yaw 2 pi r / R in the map frame, cell
+  (u, v) = query camera at that cell.
+* F_E1 (heatmap): conv 3x3 R -> 16, GroupNorm, ReLU, conv 3x3 16 -> 16, ReLU, conv 1x1 -> 1, plus a learned scale
+  times the best correlation over rotations; unobserved cells masked, softmax over cells.
+* F_E2 (heading): conv 3x3 stride 2 R -> 32, GN, ReLU, conv 3x3 32 -> 32, GN, ReLU, pooled with the (down-sampled)
+  heatmap as attention, concatenated with the heatmap-weighted rotation profile (R values), MLP -> 18 bins of
+  20 deg (bin k centred on yaw 20 k deg). Alternative read-out (``heading_from='corr'``): the best rotation channel at
+  the argmax cell.
+
+Loss (paper eq. loc): ``KL(E_gt || E) + CE(heading bin)``; see :func:`localization_loss`.
+"""
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from jaxtyping import Float
+from torch import nn
+
+from rnr_viz.model.query import QUERY_CELLS, rotate_all
+
+if TYPE_CHECKING:
+    from rnr_viz.model.rnr_map import RNRMap
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """Architecture of F_loc."""
+
+    latent_dim: int = 32
+    """RNR-Map channels D (input of F_k / F_q)."""
+    widths: tuple[int, int, int] = (32, 64, 64)
+    """U-Net channels at full, 1/2 and 1/4 resolution."""
+    feat_dim: int = 8
+    """Output channels of F_k / F_q (correlated channels; the identity-initialised skip keeps the first ones).
+    8 with R = 18 measured 5x faster than 16 with R = 36 (LOCALIZER_CARD.md)."""
+    rotations: int = 18
+    """Query orientations R (20 deg steps, the heading-bin width; the paper uses 36)."""
+    heading_bins: int = 18
+    """Heading classes (20 deg bins)."""
+    query_cells: int = QUERY_CELLS
+    """Side of m_trg, cells (odd)."""
+    head_hidden: int = 16
+    """Channels of the heatmap head F_E1."""
+    heading_hidden: int = 32
+    """Channels of the heading head F_E2."""
+    init_corr_scale: float = 20.0
+    """Initial weight of the raw best-rotation correlation in the heatmap logits."""
+    window_margin: int = 4
+    """Cells kept around the observed cells' bounding box (see :func:`observed_window`)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "LocalizerConfig":
+        try:
+            d = dict(d)
+            if "widths" in d:
+                d["widths"] = tuple(d["widths"])
+            return LocalizerConfig(**d)
+        except TypeError as e:
+            raise ValueError(f"bad LocalizerConfig dict: {e}") from e
+
+
+def _conv_bn(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class UNet(nn.Module):
+    """Three-level U-Net ``cin -> cout`` at the input resolution, ``out = skip(x) + head(unet(x))``."""
+
+    def __init__(self, cin: int, widths: tuple[int, int, int], cout: int) -> None:
+        super().__init__()
+        w1, w2, w3 = widths
+        self.inc, self.down1, self.down2 = _conv_bn(cin, w1), _conv_bn(w1, w2, 2), _conv_bn(w2, w3, 2)
+        self.up2, self.up1 = _conv_bn(w3 + w2, w2), _conv_bn(w2 + w1, w1)
+        self.head = nn.Conv2d(w1, cout, 1)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+        self.skip = nn.Conv2d(cin, cout, 1, bias=False)
+        with torch.no_grad():
+            self.skip.weight.zero_()
+            for i in range(min(cin, cout)):
+                self.skip.weight[i, i] = 1.0
+
+    def forward(self, x: Float[torch.Tensor, "B C H W"]) -> Float[torch.Tensor, "B O H W"]:
+        x1 = self.inc(x)
+        x2 = self.down1(x1)
+        x3 = self.down2(x2)
+        u2 = self.up2(torch.cat([F.interpolate(x3, size=x2.shape[-2:], mode="bilinear", align_corners=False), x2], 1))
+        u1 = self.up1(torch.cat([F.interpolate(u2, size=x1.shape[-2:], mode="bilinear", align_corners=False), x1], 1))
+        return self.skip(x) + self.head(u1)
+
+
+def _fast_len(n: int) -> int:
+    """Smallest FFT-friendly length >= n (multiple of 16)."""
+    return int(math.ceil(n / 16.0) * 16)
+
+
+def observed_window(counts: Float[torch.Tensor, "B Hm Wm"], n: int, margin: int) -> tuple[int, int, int, int]:
+    """Rows [r0, r1) and cols [c0, c1) of the map F_loc processes: the bounding box of the cells observed in any
+    batch item, grown by ``margin`` and then (clamped to the map) to a size h with h + n - 1 FFT-friendly.
+
+    Cells outside carry no observation, so their correlation is masked anyway; working on the window makes F_loc's
+    cost scale with the explored area instead of the 32 m x 32 m map."""
+    Hm, Wm = counts.shape[-2:]
+    obs = (counts > 0).any(0)
+    if not obs.any():
+        raise ValueError("F_loc needs a map with at least one observed cell")
+    rows, cols = obs.any(1).nonzero().squeeze(1), obs.any(0).nonzero().squeeze(1)
+
+    def span(lo: int, hi: int, size: int) -> tuple[int, int]:
+        lo, hi = max(0, lo - margin), min(size, hi + margin)
+        want = min(size, _fast_len(hi - lo + n - 1) - n + 1)
+        lo = max(0, min(lo - (want - (hi - lo)) // 2, size - want))
+        return lo, lo + want
+
+    r0, r1 = span(int(rows[0]), int(rows[-1]) + 1, Hm)
+    c0, c1 = span(int(cols[0]), int(cols[-1]) + 1, Wm)
+    return r0, r1, c0, c1
+
+
+def key_spectrum(key: Float[torch.Tensor, "B C H W"], n: int) -> torch.Tensor:
+    """rfft2 of the key map zero-padded for an n x n filter: (B, C, H+n-1, (W+n-1)//2+1) complex."""
+    return torch.fft.rfft2(key, s=(key.shape[-2] + n - 1, key.shape[-1] + n - 1))
+
+
+def correlate_fft(
+    key_f: torch.Tensor, filt: Float[torch.Tensor, "B R C n n"], H: int, W: int
+) -> Float[torch.Tensor, "B R H W"]:
+    """'Same' cross-correlation ``out[r, y, x] = sum_{c,i,j} key[c, y+i-p, x+j-p] filt[r, c, i, j]`` (p = n // 2),
+    from the key's spectrum (:func:`key_spectrum`): circular correlation on the zero-padded grid, then shifted by p."""
+    B, R, C, n, _ = filt.shape
+    s = (H + n - 1, W + n - 1)
+    q_f = torch.fft.rfft2(filt, s=s)  # (B, R, C, Lh, Lw')
+    prod = (q_f.conj() * key_f.unsqueeze(1)).sum(2)
+    corr = torch.fft.irfft2(prod, s=s)
+    p = n // 2
+    return torch.roll(corr, shifts=(p, p), dims=(-2, -1))[..., :H, :W]
+
+
+def correlate_direct(
+    key: Float[torch.Tensor, "B C H W"], filt: Float[torch.Tensor, "B R C n n"]
+) -> Float[torch.Tensor, "B R H W"]:
+    """The same correlation with conv2d (reference for tests and speed comparison)."""
+    n = filt.shape[-1]
+    return torch.cat([F.conv2d(key[b : b + 1], filt[b], padding=n // 2) for b in range(key.shape[0])], 0)
+
+
+@dataclass
+class LocalizerOutput:
+    """Raw F_loc outputs for a batch."""
+
+    log_heatmap: Float[torch.Tensor, "B Hm Wm"]
+    """log-probabilities over cells (-inf on unobserved cells)."""
+    heading_logits: Float[torch.Tensor, "B K"]
+    """Heading-bin logits (bin k centred on yaw 2 pi k / K)."""
+    corr: Float[torch.Tensor, "B R Hm Wm"]
+    """Normalised correlation volume."""
+
+
+class Localizer(nn.Module):
+    """F_loc = (F_k, F_q, F_E1, F_E2); inputs are RNR-Maps (latents, counts)."""
+
+    def __init__(self, cfg: LocalizerConfig = LocalizerConfig()) -> None:
+        super().__init__()
+        if cfg.rotations % cfg.heading_bins != 0:
+            raise ValueError(f"rotations ({cfg.rotations}) must be a multiple of heading_bins ({cfg.heading_bins})")
+        self.cfg = cfg
+        R, h, hh = cfg.rotations, cfg.head_hidden, cfg.heading_hidden
+        self.f_k = UNet(cfg.latent_dim, cfg.widths, cfg.feat_dim)
+        self.f_q = UNet(cfg.latent_dim, cfg.widths, cfg.feat_dim)
+        self.e1 = nn.Sequential(nn.Conv2d(R, h, 3, padding=1), nn.GroupNorm(4, h), nn.ReLU(inplace=True),
+                                nn.Conv2d(h, h, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(h, 1, 1))
+        self.corr_scale = nn.Parameter(torch.tensor(float(cfg.init_corr_scale)))
+        self.e2_conv = nn.Sequential(nn.Conv2d(R, hh, 3, 2, 1), nn.GroupNorm(4, hh), nn.ReLU(inplace=True),
+                                     nn.Conv2d(hh, hh, 3, padding=1), nn.GroupNorm(4, hh), nn.ReLU(inplace=True))
+        self.e2_mlp = nn.Sequential(nn.Linear(hh + R, 64), nn.ReLU(inplace=True), nn.Linear(64, cfg.heading_bins))
+
+    def key_features(self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"]
+                     ) -> torch.Tensor:
+        """F_k(m) masked to observed cells, as the FFT spectrum the correlation needs (reusable across queries)."""
+        k = self.f_k(latents) * (counts > 0).unsqueeze(1).to(latents.dtype)
+        return key_spectrum(k, self.cfg.query_cells)
+
+    def query_filters(self, q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"]
+                      ) -> tuple[Float[torch.Tensor, "B R C n n"], Float[torch.Tensor, "B"]]:
+        """{Rot_r(F_q(m_trg))}_r and the number of observed query cells."""
+        obs = (q_cnt > 0).to(q_lat.dtype)
+        q = self.f_q(q_lat) * obs.unsqueeze(1)
+        return rotate_all(q, self.cfg.rotations), obs.flatten(1).sum(1)
+
+    def forward(
+        self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"],
+        q_lat: Float[torch.Tensor, "N D n n"], q_cnt: Float[torch.Tensor, "N n n"],
+        map_idx: torch.Tensor | None = None,
+    ) -> LocalizerOutput:
+        """F_loc on N (map, query map) pairs: query i goes with map ``map_idx[i]`` of the B maps (default i), so F_k
+        and the key spectrum are computed once per map.
+
+        Each map runs on its window :func:`observed_window` (the observed cells' bounding box plus a margin, sized
+        for a fast FFT); outputs are pasted back on the full grid (log-heatmap -inf and correlation 0 outside)."""
+        if q_lat.shape[-1] != self.cfg.query_cells:
+            raise ValueError(f"query maps must be {self.cfg.query_cells} cells wide, got {tuple(q_lat.shape)}")
+        _, _, Hm, Wm = latents.shape
+        N = q_lat.shape[0]
+        map_idx = torch.arange(N) if map_idx is None else map_idx
+        if map_idx.shape != (N,) or int(map_idx.max()) >= latents.shape[0]:
+            raise ValueError(f"map_idx must be (N={N},) indices into {latents.shape[0]} maps")
+        log_e = q_lat.new_full((N, Hm, Wm), float("-inf"))
+        corr = q_lat.new_zeros((N, self.cfg.rotations, Hm, Wm))
+        heading = q_lat.new_zeros((N, self.cfg.heading_bins))
+        for m in torch.unique(map_idx).tolist():  # each map on its own window
+            sel = (map_idx == m).nonzero().squeeze(1)
+            r0, r1, c0, c1 = observed_window(counts[m : m + 1], self.cfg.query_cells, self.cfg.window_margin)
+            lat, cnt = latents[m : m + 1, :, r0:r1, c0:c1], counts[m : m + 1, r0:r1, c0:c1]
+            log_w, head_m, corr_w = self.forward_window(lat, cnt, q_lat[sel], q_cnt[sel], torch.zeros_like(sel))
+            log_e = log_e.index_put((sel,), F.pad(log_w, (c0, Wm - c1, r0, Hm - r1), value=float("-inf")))
+            corr = corr.index_put((sel,), F.pad(corr_w, (c0, Wm - c1, r0, Hm - r1)))
+            heading = heading.index_put((sel,), head_m)
+        return LocalizerOutput(log_e, heading, corr)
+
+    def forward_window(
+        self, lat: torch.Tensor, cnt: torch.Tensor, q_lat: torch.Tensor, q_cnt: torch.Tensor, map_idx: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """F_loc on already cropped maps: (log-heatmap, heading logits, correlation) on that grid, per query."""
+        H, W = lat.shape[-2:]
+        key_f = self.key_features(lat, cnt).index_select(0, map_idx)
+        filt, nq = self.query_filters(q_lat, q_cnt)
+        corr = correlate_fft(key_f, filt, H, W) / nq.clamp(min=1.0).view(-1, 1, 1, 1)
+        observed = cnt.index_select(0, map_idx) > 0
+        logits = self.e1(corr).squeeze(1) + self.corr_scale * corr.amax(1)
+        logits = logits.masked_fill(~observed, float("-inf"))
+        log_e = torch.log_softmax(logits.flatten(1), 1).view_as(logits)
+        return log_e, self._heading(corr, log_e), corr
+
+    def _heading(self, corr: torch.Tensor, log_e: torch.Tensor) -> torch.Tensor:
+        e = log_e.exp()
+        profile = torch.einsum("brhw,bhw->br", corr, e)
+        feat = self.e2_conv(corr)
+        att = F.adaptive_avg_pool2d(e.unsqueeze(1), feat.shape[-2:]) * (e.shape[-1] * e.shape[-2] / feat.shape[-1]
+                                                                         / feat.shape[-2])
+        pooled = (feat * att).flatten(2).sum(2)
+        return self.e2_mlp(torch.cat([pooled, profile * 10.0], 1))
+
+
+def heading_bin(yaw: Float[torch.Tensor, "B"], bins: int) -> torch.Tensor:
+    """Bin index of a yaw (radians): bin k covers yaw within half a bin of 2 pi k / bins."""
+    w = 2.0 * math.pi / bins
+    return torch.remainder(torch.round(yaw / w), bins).long()
+
+
+def gaussian_heatmap(
+    target_rc: Float[torch.Tensor, "B 2"], counts: Float[torch.Tensor, "B Hm Wm"], sigma: float = 1.0
+) -> Float[torch.Tensor, "B Hm Wm"]:
+    """E_gt: a Gaussian (sigma in cells) at fractional cells (row, col), masked to observed cells, summing to 1.
+
+    A target whose Gaussian has (numerically) no mass on observed cells falls back to its nearest observed cell."""
+    B, H, W = counts.shape
+    r = torch.arange(H, dtype=torch.float32).view(1, H, 1)
+    c = torch.arange(W, dtype=torch.float32).view(1, 1, W)
+    d2 = (r - target_rc[:, 0].view(B, 1, 1)) ** 2 + (c - target_rc[:, 1].view(B, 1, 1)) ** 2
+    obs = counts > 0
+    g = torch.exp(-0.5 * d2 / sigma**2) * obs
+    s = g.flatten(1).sum(1)
+    empty = s < 1e-6
+    if empty.any():
+        nearest = d2.masked_fill(~obs, float("inf")).flatten(1).argmin(1)
+        g[empty] = F.one_hot(nearest[empty], H * W).view(-1, H, W).to(g.dtype)
+        s = g.flatten(1).sum(1)
+    return g / s.view(B, 1, 1)
+
+
+def localization_loss(
+    out: LocalizerOutput, e_gt: Float[torch.Tensor, "B Hm Wm"], yaw: Float[torch.Tensor, "B"], w_heading: float = 1.0
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """``KL(E_gt || E) + w * CE(heading bin)`` (batch means) and its parts."""
+    pos = e_gt > 0
+    kl = (e_gt[pos] * (torch.log(e_gt[pos]) - out.log_heatmap[pos])).sum() / e_gt.shape[0]
+    ce = F.cross_entropy(out.heading_logits, heading_bin(yaw, out.heading_logits.shape[1]))
+    loss = kl + w_heading * ce
+    return loss, {"loss": loss.item(), "kl": kl.item(), "heading_ce": ce.item()}
+
+
+def decode(out: LocalizerOutput, cell_size: float = 0.25) -> dict[str, np.ndarray]:
+    """Argmax cell -> map (x_m, z_m); heading from the head's best bin and from the best rotation at that cell."""
+    B, H, W = out.log_heatmap.shape
+    flat = out.log_heatmap.flatten(1).argmax(1)
+    row, col = flat // W, flat % W
+    xz = torch.stack([(col - W // 2).float() * cell_size, (row - H // 2).float() * cell_size], 1)
+    K, R = out.heading_logits.shape[1], out.corr.shape[1]
+    yaw_head = out.heading_logits.argmax(1).float() * (2.0 * math.pi / K)
+    best_r = out.corr[torch.arange(B), :, row, col].argmax(1)
+    yaw_corr = best_r.float() * (2.0 * math.pi / R)
+    wrap = lambda a: torch.remainder(a + math.pi, 2.0 * math.pi) - math.pi  # noqa: E731
+    return {"cell": torch.stack([row, col], 1).numpy(), "xz": xz.numpy(), "yaw": wrap(yaw_head).numpy(),
+            "yaw_corr": wrap(yaw_corr).numpy()}
+
+
+LOCALIZER_FORMAT = 1
+"""Version of the checkpoint layout written by :func:`save_localizer`."""
+
+
+def default_localizer_path(variant: str = "loc") -> Path:
+    """Shipped F_loc weights: ``rnr_viz/weights/localizer_<variant>.pt`` (may not exist)."""
+    if variant not in ("loc", "nav"):
+        raise ValueError(f"unknown localizer variant {variant!r}; choose 'loc' or 'nav'")
+    return Path(__file__).resolve().parents[1] / "weights" / f"localizer_{variant}.pt"
+
+
+def save_localizer(loc: Localizer, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    """Write ``{format, config, state_dict, meta}`` to ``path`` (atomic)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format": LOCALIZER_FORMAT, "config": loc.cfg.to_dict(), "state_dict": loc.state_dict(),
+                "meta": json.loads(json.dumps(meta or {}, default=str))}, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_localizer(path: str | Path) -> Localizer:
+    """Rebuild F_loc from a checkpoint (eval mode); FileNotFoundError / ValueError name the path."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"localizer checkpoint not found: {path}")
+    try:
+        p = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"corrupt or unreadable localizer checkpoint {path}: {e}") from e
+    if not isinstance(p, dict) or p.get("format") != LOCALIZER_FORMAT:
+        raise ValueError(f"{path} is not a localizer checkpoint (format {LOCALIZER_FORMAT})")
+    loc = Localizer(LocalizerConfig.from_dict(p["config"]))
+    try:
+        loc.load_state_dict(p["state_dict"])
+    except RuntimeError as e:
+        raise ValueError(f"weights in {path} do not match their config: {e}") from e
+    return loc.eval()
+
+
+@dataclass
+class LocalizationResult:
+    """F_loc answer for one query against one map."""
+
+    heatmap: Float[np.ndarray, "Hm Wm"]
+    """Probabilities over cells (0 on unobserved cells, sums to 1)."""
+    cell: tuple[int, int]
+    """Argmax (row, col)."""
+    xz: tuple[float, float]
+    """Map-frame (x_m, z_m) of the argmax cell centre, metres."""
+    yaw: float
+    """Heading from the heading head, radians (map frame)."""
+    yaw_corr: float
+    """Heading of the best rotation channel at the argmax cell, radians."""
+
+
+@torch.no_grad()
+def localize(
+    loc: Localizer, model: "RNRMap", latents: Float[torch.Tensor, "D Hm Wm"], counts: Float[torch.Tensor, "Hm Wm"],
+    rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, "H W"],
+) -> LocalizationResult:
+    """Localize one query RGB-D (rgb in [0, 1], z-depth metres) in a map: m_trg, F_loc, argmax and heading."""
+    from rnr_viz.geometry.camera import Intrinsics
+    from rnr_viz.model.query import embed_query
+
+    K = Intrinsics.from_hfov(*rgb.shape[-2:])
+    m = model.cfg.map
+    feat = model.encode(rgb.unsqueeze(0), depth.unsqueeze(0))
+    q_lat, q_cnt = embed_query(feat, depth.unsqueeze(0), K, loc.cfg.query_cells, m.cell_size, m.max_depth)
+    out = loc(latents.unsqueeze(0), counts.unsqueeze(0), q_lat, q_cnt)
+    d = decode(out, m.cell_size)
+    return LocalizationResult(out.log_heatmap[0].exp().numpy(), (int(d["cell"][0, 0]), int(d["cell"][0, 1])),
+                              (float(d["xz"][0, 0]), float(d["xz"][0, 1])), float(d["yaw"][0]),
+                              float(d["yaw_corr"][0]))

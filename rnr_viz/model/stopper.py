@@ -1,0 +1,182 @@
+"""The stopper F_stop of RNR-Map (paper Sec. 5.3, supp. "Stopper F_stop"): is the agent near the target?
+
+Inputs: the crop ``m'`` of the current RNR-Map around the agent and the target map ``m_trg``. Our crop is
+**egocentric** (rotated with the agent's heading, nearest-cell sampling, :func:`egocentric_crop`), so it is laid out
+like ``m_trg`` (camera at the centre looking towards row 0); it has m_trg's odd side (33 cells, 8.25 m) so the agent
+sits on the centre cell. Each map gets an observed-mask channel.
+
+Network (as the supplementary's diagram, with a smaller embedding for the CPU): a strided 3x3 conv stem per input
+(33 x 33 -> 17 x 17 tokens of ``embed_dim``; the paper attends over all 32 x 32 = 1024 latent codes), learned
+positional embeddings, one self-attention block per sequence (``nn.MultiheadAttention`` + residual + LayerNorm), a
+cross-attention block (crop tokens attend to target tokens), the tokens unflattened to the grid, four conv layers and
+a linear layer -> one logit of "within ``radius`` of the target".
+"""
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from jaxtyping import Float
+from torch import nn
+
+STOPPER_FORMAT = 1
+"""Version of the checkpoint layout written by :func:`save_stopper`."""
+
+
+@dataclass(frozen=True)
+class StopperConfig:
+    """Architecture of F_stop."""
+
+    latent_dim: int = 32
+    """RNR-Map channels D."""
+    cells: int = 33
+    """Side of the crop and of m_trg, cells (odd)."""
+    cell_size: float = 0.25
+    """RNR-Map cell size, metres."""
+    embed_dim: int = 64
+    """Token width."""
+    heads: int = 4
+    """Attention heads."""
+    stem_stride: int = 2
+    """Stride of the tokenising conv (2: 17 x 17 tokens)."""
+    conv_channels: int = 64
+    """Channels of the four-layer conv head."""
+    radius: float = 1.0
+    """Training label: a query within this many metres of the agent is positive (the success radius)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "StopperConfig":
+        try:
+            return StopperConfig(**d)
+        except TypeError as e:
+            raise ValueError(f"bad StopperConfig dict: {e}") from e
+
+
+def egocentric_crop(latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"],
+                    pose: Float[torch.Tensor, "B 3"], cells: int, cell_size: float
+                    ) -> tuple[Float[torch.Tensor, "B D n n"], Float[torch.Tensor, "B n n"]]:
+    """The ``cells x cells`` window of the map around each agent pose (x_m, z_m, yaw), rotated so the agent looks
+    towards row 0 (nearest-cell sampling; outside the map: unobserved).
+
+    Crop cell (i, j) holds the map at the agent-frame point (x_a, z_a) = ((j - n//2) s, (i - n//2) s).
+    """
+    if cells % 2 != 1:
+        raise ValueError(f"crop side must be odd, got {cells}")
+    B, D, Hm, Wm = latents.shape
+    off = (torch.arange(cells, dtype=latents.dtype, device=latents.device) - cells // 2) * cell_size
+    za, xa = torch.meshgrid(off, off, indexing="ij")  # (n, n)
+    x, z, yaw = pose[:, 0, None, None], pose[:, 1, None, None], pose[:, 2, None, None]
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    xm = x + c * xa + s * za
+    zm = z - s * xa + c * za
+    col = xm / cell_size + Wm // 2
+    row = zm / cell_size + Hm // 2
+    grid = torch.stack([2 * col / (Wm - 1) - 1, 2 * row / (Hm - 1) - 1], -1)  # (B, n, n, 2), align_corners=True
+    inp = torch.cat([latents, counts.unsqueeze(1)], 1)
+    out = F.grid_sample(inp, grid, mode="nearest", padding_mode="zeros", align_corners=True)
+    return out[:, :D], out[:, D]
+
+
+class _Block(nn.Module):
+    """Attention + residual + LayerNorm, then a small MLP + residual + LayerNorm."""
+
+    def __init__(self, dim: int, heads: int) -> None:
+        super().__init__()
+        self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.n1, self.n2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.GELU(), nn.Linear(2 * dim, dim))
+
+    def forward(self, x: torch.Tensor, ctx: torch.Tensor | None = None) -> torch.Tensor:
+        kv = x if ctx is None else ctx
+        x = self.n1(x + self.attn(x, kv, kv, need_weights=False)[0])
+        return self.n2(x + self.mlp(x))
+
+
+class Stopper(nn.Module):
+    """F_stop: ``(crop, m_trg) -> logit`` (see module docstring)."""
+
+    def __init__(self, cfg: StopperConfig = StopperConfig()) -> None:
+        super().__init__()
+        self.cfg = cfg
+        E, D = cfg.embed_dim, cfg.latent_dim
+        self.stem_map = nn.Conv2d(D + 1, E, 3, cfg.stem_stride, 1)
+        self.stem_trg = nn.Conv2d(D + 1, E, 3, cfg.stem_stride, 1)
+        self.side = math.ceil(cfg.cells / cfg.stem_stride)
+        T = self.side * self.side
+        self.pos_map = nn.Parameter(torch.randn(1, T, E) * 0.02)
+        self.pos_trg = nn.Parameter(torch.randn(1, T, E) * 0.02)
+        self.self_map, self.self_trg, self.cross = _Block(E, cfg.heads), _Block(E, cfg.heads), _Block(E, cfg.heads)
+        C = cfg.conv_channels
+        self.convs = nn.Sequential(
+            nn.Conv2d(E, C, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True),
+            nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True))
+        self.head = nn.Linear(C, 1)
+
+    def _tokens(self, stem: nn.Conv2d, pos: torch.Tensor, lat: torch.Tensor, cnt: torch.Tensor) -> torch.Tensor:
+        obs = (cnt > 0).to(lat.dtype).unsqueeze(1)
+        x = stem(torch.cat([lat * obs, obs], 1))  # (B, E, s, s)
+        return x.flatten(2).transpose(1, 2) + pos
+
+    def forward(self, crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
+                q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"]) -> Float[torch.Tensor, "B"]:
+        """Logits of "near the target" for a batch of egocentric crops and target maps."""
+        n = self.cfg.cells
+        for name, t in (("crop_lat", crop_lat), ("q_lat", q_lat)):
+            if t.ndim != 4 or t.shape[1:] != (self.cfg.latent_dim, n, n):
+                raise ValueError(f"{name} must be (B, {self.cfg.latent_dim}, {n}, {n}), got {tuple(t.shape)}")
+        xm = self.self_map(self._tokens(self.stem_map, self.pos_map, crop_lat, crop_cnt))
+        xt = self.self_trg(self._tokens(self.stem_trg, self.pos_trg, q_lat, q_cnt))
+        y = self.cross(xm, xt)
+        B, T, E = y.shape
+        g = self.convs(y.transpose(1, 2).reshape(B, E, self.side, self.side))
+        return self.head(g.mean((2, 3))).squeeze(-1)
+
+    @torch.no_grad()
+    def probability(self, latents: Float[torch.Tensor, "D Hm Wm"], counts: Float[torch.Tensor, "Hm Wm"],
+                    pose: Float[torch.Tensor, "3"], q_lat: Float[torch.Tensor, "D n n"],
+                    q_cnt: Float[torch.Tensor, "n n"]) -> float:
+        """P(near the target) for one map, agent pose (map frame) and target map (eval mode)."""
+        lat, cnt = egocentric_crop(latents[None], counts[None], pose.reshape(1, 3).to(latents.dtype),
+                                   self.cfg.cells, self.cfg.cell_size)
+        return float(torch.sigmoid(self(lat, cnt, q_lat[None], q_cnt[None]))[0])
+
+
+def save_stopper(model: Stopper, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    """Write ``{format, config, state_dict, meta}`` (parent dirs created, atomic)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"format": STOPPER_FORMAT, "config": model.cfg.to_dict(), "state_dict": model.state_dict(),
+                "meta": meta or {}}, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_stopper(path: str | Path) -> Stopper:
+    """Rebuild F_stop from :func:`save_stopper` output (eval mode); FileNotFoundError / ValueError name the path."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"F_stop checkpoint not found: {path}")
+    try:
+        p = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001
+        raise ValueError(f"unreadable F_stop checkpoint {path}: {e}") from e
+    if not isinstance(p, dict) or p.get("format") != STOPPER_FORMAT:
+        raise ValueError(f"{path} is not an F_stop checkpoint (format {STOPPER_FORMAT})")
+    model = Stopper(StopperConfig.from_dict(p["config"]))
+    try:
+        model.load_state_dict(p["state_dict"])
+    except RuntimeError as e:
+        raise ValueError(f"weights in {path} do not match their config: {e}") from e
+    return model.eval()
+
+
+def default_stopper_path() -> Path:
+    """Where the shipped F_stop weights live (``rnr_viz/weights/stopper.pt``; may not exist)."""
+    return Path(__file__).resolve().parents[1] / "weights" / "stopper.pt"

@@ -1,0 +1,181 @@
+"""Camera tracking F_track of RNR-Map (paper Sec. 4.2, eq. fine_loc; supp. D) and the tracked mapping loop.
+
+``p_hat = argmin_dp |F_dec(m_{t-1}, p_bar + dp) - I_t|``: starting from the odometry estimate ``p_bar``, Adam on the
+planar pose (x, z, yaw) minimises ``L1(rgb) + w_depth * L1(depth / 10)`` between ``pixels`` randomly sampled pixels of
+the observation (valid depth only) and the decoder's rendering of the same pixels from the map. Every iterate,
+including the initial pose and the last one, is evaluated; the lowest-loss pose is returned. yaw is optimised as
+``yaw_scale * theta`` so one Adam step moves it by about ``lr * yaw_scale`` radians (Adam steps are ~lr per parameter).
+
+Skip rule (:meth:`Tracker.coverage`): tracking is skipped (the odometry pose is kept) for the first frame and when
+fewer than ``min_coverage`` of the sampled pixels, back-projected from the odometry pose, fall in observed map cells
+(there is nothing to render against).
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from jaxtyping import Float
+
+from rnr_viz.geometry.camera import Intrinsics, camera_rays_torch
+from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch, wrap_angle
+from rnr_viz.model.decoder import camera_rays_map
+from rnr_viz.model.rnr_map import MapState, RNRMap
+
+RenderFn = Callable[[Float[torch.Tensor, "3"], torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+"""``(pose (x, z, yaw), flat pixel indices) -> (rgb (N, 3), z-depth (N,))``, differentiable w.r.t. the pose."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """F_track settings (measured choices: LOCALIZER_CARD.md)."""
+
+    pixels: int = 200
+    """Sampled pixels per frame (valid depth only)."""
+    iterations: int = 10
+    """Adam steps per frame."""
+    lr: float = 1e-3
+    """Adam learning rate (metres per step, roughly); the reference's 1e-3 (larger rates measured worse with a
+    half-trained decoder; re-measure with ``python -m rnr_viz.bench tracking --lr``)."""
+    yaw_scale: float = 1.0
+    """yaw = yaw_0 + yaw_scale * theta (radians per unit of the optimised parameter)."""
+    w_depth: float = 1.0
+    """Weight of L1(depth / max_depth)."""
+    max_depth: float = 10.0
+    """Depth normaliser and validity limit, metres."""
+    min_coverage: float = 0.3
+    """Skip tracking when fewer of the sampled pixels land in observed cells."""
+    seed: int = 0
+    """Seed of the pixel sampler."""
+
+
+@dataclass
+class TrackInfo:
+    """What one tracking call did."""
+
+    skipped: bool
+    init_loss: float
+    best_iter: int
+    """Index of the kept iterate (0 = the initial pose)."""
+    losses: list[float] = field(default_factory=list)
+    coverage: float = 1.0
+
+
+def photometric_loss(rgb: torch.Tensor, depth: torch.Tensor, gt_rgb: torch.Tensor, gt_depth: torch.Tensor,
+                     w_depth: float, max_depth: float) -> torch.Tensor:
+    """``mean |rgb - gt| + w_depth * mean |depth - gt| / max_depth``."""
+    return (rgb - gt_rgb).abs().mean() + w_depth * ((depth - gt_depth).abs() / max_depth).mean()
+
+
+class Tracker:
+    """F_track against an RNR-Map's decoder (or any :data:`RenderFn`, see :meth:`optimise`)."""
+
+    def __init__(self, model: RNRMap | None, cfg: TrackerConfig = TrackerConfig()) -> None:
+        self.model, self.cfg = model, cfg
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+
+    def sample_pixels(self, depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
+        """Flat indices of up to ``pixels`` random pixels with valid depth."""
+        valid = ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1).nonzero().squeeze(1)
+        if valid.numel() == 0:
+            return valid
+        pick = torch.randperm(valid.numel(), generator=self.generator)[: self.cfg.pixels]
+        return valid[pick]
+
+    def optimise(self, render: RenderFn, gt_rgb: torch.Tensor, gt_depth: torch.Tensor, pix: torch.Tensor,
+                 pose_init: Float[torch.Tensor, "3"]) -> tuple[torch.Tensor, float, TrackInfo]:
+        """Adam on the pose from ``pose_init``; returns (lowest-loss pose, its loss, info)."""
+        cfg = self.cfg
+        scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
+        theta = torch.zeros(3, requires_grad=True)
+        opt = torch.optim.Adam([theta], lr=cfg.lr)
+        best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []
+        for i in range(cfg.iterations + 1):
+            pose = pose_init + scale * theta
+            last = i == cfg.iterations
+            with torch.set_grad_enabled(not last):
+                rgb, depth = render(pose, pix)
+                loss = photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth)
+            losses.append(float(loss.detach()))
+            if losses[-1] < best_loss:
+                best_pose, best_loss, best_i = pose.detach().clone(), losses[-1], i
+            if not last:
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        return best_pose, best_loss, TrackInfo(False, losses[0], best_i, losses)
+
+    def coverage(self, state: MapState, depth: torch.Tensor, pix: torch.Tensor, pose: torch.Tensor,
+                 K: Intrinsics) -> float:
+        """Fraction of the pixels whose back-projected point (from ``pose``) lies in an observed cell."""
+        m = self.model.cfg.map
+        T = pose2d_to_cam_torch(pose)
+        p = (camera_rays_torch(K).reshape(-1, 3)[pix] * depth.reshape(-1)[pix, None]) @ T[:3, :3].T + T[:3, 3]
+        col = torch.floor(p[:, 0] / m.cell_size + 0.5).long() + m.cells // 2
+        row = torch.floor(p[:, 2] / m.cell_size + 0.5).long() + m.cells // 2
+        inb = (row >= 0) & (row < m.cells) & (col >= 0) & (col < m.cells)
+        obs = state.counts[row.clamp(0, m.cells - 1), col.clamp(0, m.cells - 1)] > 0
+        return float((inb & obs).float().mean()) if pix.numel() else 0.0
+
+    def track(self, state: MapState, rgb: np.ndarray, depth: np.ndarray, pose_init: Float[np.ndarray, "3"]
+              ) -> tuple[np.ndarray, float, TrackInfo]:
+        """Refine ``pose_init`` (x_m, z_m, yaw) of an observation (rgb uint8 (H,W,3), z-depth (H,W)) in the map."""
+        if self.model is None:
+            raise ValueError("Tracker.track needs an RNRMap (use optimise() with a render function otherwise)")
+        gt_rgb = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).reshape(-1, 3)
+        depth_t = torch.from_numpy(np.asarray(depth, dtype=np.float32))
+        K = Intrinsics.from_hfov(*depth_t.shape)
+        pix = self.sample_pixels(depth_t)
+        p0 = torch.as_tensor(np.asarray(pose_init, dtype=np.float32))
+        cov = self.coverage(state, depth_t, pix, p0, K)
+        if cov < self.cfg.min_coverage:
+            return p0.numpy().astype(np.float64), float("nan"), TrackInfo(True, float("nan"), 0, [], cov)
+        renderer = self.model.renderer
+        pm = renderer.prepare(state.latents, state.counts)
+
+        def render(pose: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            o, d = camera_rays_map(pose2d_to_cam_torch(pose), K, idx)
+            out = renderer.render_prepared(pm, o, d)
+            return out.rgb, out.depth
+
+        pose, loss, info = self.optimise(render, gt_rgb[pix], depth_t.reshape(-1)[pix], pix, p0)
+        info.coverage = cov
+        return pose.numpy().astype(np.float64), loss, info
+
+
+class TrackedMapper:
+    """The mapping loop with tracking: odometry composition -> F_track -> F_map at the tracked pose.
+
+    The map frame is anchored at the first frame (identity pose). ``tracker=None`` gives odometry-only mapping."""
+
+    def __init__(self, model: RNRMap, tracker: Tracker | None) -> None:
+        self.model, self.tracker = model, tracker
+        self.state = model.new_map()
+        self.pose = Pose2D.identity()
+        self.steps = 0
+        self.last_info: TrackInfo | None = None
+
+    def _integrate(self, rgb: np.ndarray, depth: np.ndarray) -> None:
+        rgb_t = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).permute(2, 0, 1).contiguous()
+        d = torch.from_numpy(np.asarray(depth, dtype=np.float32))
+        with torch.no_grad():
+            self.state = self.model.integrate(self.state, rgb_t, d, torch.tensor(self.pose.as_array(),
+                                                                                   dtype=torch.float32))
+
+    def reset(self, rgb: np.ndarray, depth: np.ndarray) -> Pose2D:
+        """Start a new map with this frame at the origin (no tracking)."""
+        self.state, self.pose, self.steps = self.model.new_map(), Pose2D.identity(), 0
+        self._integrate(rgb, depth)
+        return self.pose
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray, odometry: tuple[float, float, float]) -> Pose2D:
+        """Compose the odometry, track (unless skipped), register the frame; returns the map-frame pose."""
+        guess = self.pose.compose(Pose2D.from_odometry(*odometry))
+        self.pose, self.last_info = guess, None
+        if self.tracker is not None:
+            p, _, self.last_info = self.tracker.track(self.state, rgb, depth, guess.as_array())
+            self.pose = Pose2D(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
+        self._integrate(rgb, depth)
+        self.steps += 1
+        return self.pose

@@ -1,0 +1,379 @@
+"""The RNR-Map image-goal navigation agent (paper Sec. 5, supp. G): mapping (RNR-Map F_map + a 5 cm occupancy map),
+localization (odometry, or F_track when a tracker is given; the nav F_loc heatmap as the latent score), and
+navigation (graph exploration with exploration + latent scores, fast-marching point navigation, F_stop + last mile).
+
+Per ``act``: estimate the pose -> integrate the view into both maps -> F_stop (every step) and, when it fires (or
+when there is no F_stop), the keypoint last mile -> a target (the last-mile goal estimate if any, else an exploration
+node re-chosen every ``explore_every`` steps or on arrival) -> a path by fast marching (re-planned every
+``replan_every`` steps, after a collision or a blocked step) -> one discrete action. STOP within ``stop_radius`` of
+the last-mile goal estimate. The first ``spin_steps`` actions turn in place (a look-around: turns add no path length).
+Everything is in the episode's map frame (anchored at the start pose); the agent never reads privileged fields.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import torch
+
+from rnr_viz.conventions import FORWARD_STEP
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.model.rnr_map import RNRMap
+from rnr_viz.navigation.exploration import ExplorationConfig, exploration_scores, latent_scores, select_node
+from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
+from rnr_viz.navigation.last_mile import GoalMatcher, LastMileConfig, goal_in_map
+from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
+from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
+                                      to_tensors)
+from rnr_viz.navigation.planner import PlannerConfig, arrival_field, carrot, descend, speed_map, steer, string_pull
+from rnr_viz.navigation.voronoi import GraphConfig, build_graph
+from rnr_viz.scene.types import Action, Observation
+
+
+@dataclass(frozen=True)
+class NavAgentConfig:
+    """Every threshold of the agent (sub-configs per module)."""
+
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    last_mile: LastMileConfig = field(default_factory=LastMileConfig)
+    frontier: FrontierConfig = field(default_factory=FrontierConfig)
+    explorer: Literal["graph", "frontier"] = "graph"
+    """Exploration target: RNR-Map's graph nodes, or the frontier baseline."""
+    spin_steps: int = 36
+    """TURN_LEFT actions at the start (36 x 10 deg = a full look-around)."""
+    explore_every: int = 10
+    """Re-build the graph and re-score nodes every this many steps (also on arrival / unreachable)."""
+    replan_every: int = 3
+    """Re-run fast marching to the target every this many steps (the path is re-extracted every step)."""
+    target_timeout: int = 80
+    """Give up an exploration target after this many steps."""
+    stop_threshold: float = 0.5
+    """F_stop probability that opens the last mile."""
+    fstop_stop_prob: float = 1.01
+    """Our optional addition (off by default: > 1): STOP on F_stop alone when its probability stays >= this for
+    ``fstop_stop_steps`` steps (the SIFT last mile often fails on 128 px views)."""
+    fstop_stop_steps: int = 3
+    """Consecutive steps for ``fstop_stop_prob``."""
+    stop_radius: float = 0.3
+    """STOP when the estimated distance to the last-mile goal is below this, metres."""
+    stop_radius_blocked: float = 0.8
+    """... or below this when the goal cannot be approached further (unreachable / repeated collisions), metres."""
+    lastmile_patience: int = 5
+    """Consecutive matcher failures that end the last mile (when farther than ``lastmile_keep_radius``)."""
+    lastmile_keep_radius: float = 1.5
+    """Within this of the goal estimate the last mile continues despite failures, metres."""
+    stuck_collisions: int = 3
+    """Collisions in a row that trigger a recovery manoeuvre."""
+    window_margin: float = 1.5
+    """Planning window margin around the touched cells, metres."""
+    seed: int = 0
+    """Seed of the recovery turns' direction choices."""
+
+
+class RNRNavAgent:
+    """RNR-Map navigation agent (``Agent`` protocol: ``reset(episode, goal_rgb, goal_depth)``, ``act(obs)``).
+
+    Args:
+        model: the RNR-Map autoencoder (encoder + F_reg used; eval mode).
+        cfg: thresholds.
+        latent_score_fn: the nav F_loc heatmap callable; None = latent score off.
+        tracker: F_track; None = odometry only.
+        stop_prob_fn: F_stop callable; None = the last mile is tried every step (matching alone gates it).
+    """
+
+    def __init__(self, model: RNRMap, cfg: NavAgentConfig = NavAgentConfig(), latent_score_fn: LatentScoreFn | None = None,
+                 tracker: PoseTracker | None = None, stop_prob_fn: StopProbFn | None = None) -> None:
+        self.model = model.eval()
+        self.cfg = cfg
+        self.latent_score_fn = latent_score_fn
+        self.tracker = tracker
+        self.stop_prob_fn = stop_prob_fn
+        self.view = AgentView()
+        self._ready = False
+
+    # ------------------------------------------------------------------------------------------------ episode
+    def reset(self, episode, goal_rgb: np.ndarray, goal_depth: np.ndarray) -> None:
+        """Start an episode: m_trg and the goal's keypoints from the goal view; empty maps anchored at the start."""
+        self.K = Intrinsics.from_hfov(*goal_rgb.shape[:2])
+        self.query: QueryMap = build_query(self.model, goal_rgb, goal_depth, self.K)
+        self.matcher = GoalMatcher(goal_rgb, self.K, self.cfg.last_mile)
+        self.map_state = self.model.new_map()
+        self.occ = OccupancyMap(self.cfg.occupancy)
+        key = episode.episode_id.encode() if episode is not None else b""
+        self.rng = np.random.default_rng([self.cfg.seed, *key])
+        self.pose = Pose2D.identity()
+        self.t = 0
+        self.last_action: Action | None = None
+        self.queue: list[Action] = [Action.TURN_LEFT] * self.cfg.spin_steps
+        self.target: np.ndarray | None = None
+        self.target_since = 0
+        self.visited: list[np.ndarray] = []
+        self.goal_est: np.ndarray | None = None
+        self.lm_failures = 0
+        self.fstop_run = 0
+        self.collisions = 0
+        self.plan_cache: dict | None = None
+        self.last_explore = -10**9
+        self.view = AgentView(map_state=self.map_state, occupancy_cell=self.cfg.occupancy.cell_size)
+        self._ready = True
+
+    def act(self, obs: Observation) -> Action:
+        """One step: pose, mapping, stopper / last mile, target, plan, action (timings in ``self.view``)."""
+        if not self._ready:
+            raise RuntimeError("RNRNavAgent.act called before reset")
+        tm: dict[str, float] = {}
+        t_all = time.perf_counter()
+        self._update_pose(obs, tm)
+        self._map(obs, tm)
+        action = self._decide(obs, tm)
+        self.last_action = action
+        self.t += 1
+        tm["total"] = (time.perf_counter() - t_all) * 1e3
+        v = self.view
+        v.step, v.action, v.pose, v.map_state, v.timings_ms = self.t, int(action), self.pose, self.map_state, tm
+        v.target_xz, v.goal_estimate_xz = self.target, self.goal_est
+        return action
+
+    # ------------------------------------------------------------------------------------------------ stages
+    def _update_pose(self, obs: Observation, tm: dict) -> None:
+        t0 = time.perf_counter()
+        if self.t > 0:
+            prior = self.pose.compose(Pose2D.from_odometry(*obs.odometry))
+            if self.tracker is not None:
+                prior = self.tracker.track(self.map_state, prior, obs.rgb, obs.depth)
+            self.pose = prior
+        if self.last_action == Action.MOVE_FORWARD and obs.collided:
+            self.collisions += 1
+            ahead = self.pose.xz + self.pose.forward_xz() * (self.cfg.planner.body_radius + 0.1)
+            self.occ.mark_blocked(ahead, radius=0.05)
+            self.plan_cache = None
+        elif self.last_action == Action.MOVE_FORWARD:
+            self.collisions = 0
+        tm["pose"] = (time.perf_counter() - t0) * 1e3
+
+    def _map(self, obs: Observation, tm: dict) -> None:
+        t0 = time.perf_counter()
+        rgb, depth = to_tensors(obs.rgb, obs.depth)
+        pose = torch.tensor(self.pose.as_array(), dtype=torch.float32)
+        with torch.no_grad():
+            self.map_state = self.model.integrate(self.map_state, rgb, depth, pose, self.K)
+        tm["mapping"] = (time.perf_counter() - t0) * 1e3
+        t0 = time.perf_counter()
+        self.occ.update(obs.depth, self.K, self.pose)
+        tm["occupancy"] = (time.perf_counter() - t0) * 1e3
+
+    def _decide(self, obs: Observation, tm: dict) -> Action:
+        if self._stopper_and_last_mile(obs, tm):
+            self.view.mode = "stop"
+            return Action.STOP
+        if self.goal_est is not None and self.view.mode == "spin":
+            self.queue = []  # the goal was recognised during the look-around
+        if self.queue:
+            self.view.mode = "spin" if self.t < self.cfg.spin_steps else "recover"
+            return self.queue.pop(0)
+        if self.collisions >= self.cfg.stuck_collisions:
+            self.collisions = 0
+            turn = Action.TURN_LEFT if self.rng.random() < 0.5 else Action.TURN_RIGHT
+            self.queue = [turn] * int(self.rng.integers(3, 10)) + [Action.MOVE_FORWARD]
+            self.plan_cache = None
+            self.view.mode = "recover"
+            return self.queue.pop(0)
+        if self.goal_est is not None:
+            self.view.mode = "last_mile"
+            self.target = self.goal_est
+        else:
+            self.view.mode = "explore"
+            self._choose_target(tm)
+        return self._follow(tm)
+
+    def _stopper_and_last_mile(self, obs: Observation, tm: dict) -> bool:
+        """Run F_stop / the matcher; update the goal estimate; True when the agent should STOP now."""
+        c = self.cfg
+        t0 = time.perf_counter()
+        p = None if self.stop_prob_fn is None else float(self.stop_prob_fn(self.map_state, self.pose, self.query))
+        self.view.stop_prob = p
+        tm["stopper"] = (time.perf_counter() - t0) * 1e3
+        self.fstop_run = self.fstop_run + 1 if p is not None and p >= c.fstop_stop_prob else 0
+        if self.fstop_run >= c.fstop_stop_steps:
+            return True
+        gate = self.goal_est is not None or p is None or p >= c.stop_threshold
+        if not gate:
+            return False
+        t0 = time.perf_counter()
+        res = self.matcher.estimate(obs.rgb, obs.depth)
+        tm["last_mile"] = (time.perf_counter() - t0) * 1e3
+        if res.ok:
+            self.goal_est = goal_in_map(res, self.pose)
+            self.lm_failures = 0
+            self.view.last_mile = f"ok: {res.inliers} inliers, {res.distance:.2f} m"
+            self.plan_cache = None
+        else:
+            self.view.last_mile = res.reason
+            if self.goal_est is not None:
+                self.lm_failures += 1
+                far = np.linalg.norm(self.goal_est - self.pose.xz) > c.lastmile_keep_radius
+                if far and self.lm_failures >= c.lastmile_patience:
+                    self.goal_est, self.lm_failures, self.target = None, 0, None
+                    self.view.last_mile = "lost: back to exploration"
+        if self.goal_est is None:
+            return False
+        return float(np.linalg.norm(self.goal_est - self.pose.xz)) < c.stop_radius
+
+    # ------------------------------------------------------------------------------------------------ exploration
+    def _window(self, extra_xz: list[np.ndarray]) -> tuple[int, int, int, int]:
+        r0, r1, c0, c1 = self.occ.window(self.cfg.window_margin)
+        n = self.cfg.occupancy.cells
+        m = int(round(self.cfg.window_margin / self.cfg.occupancy.cell_size))
+        for p in extra_xz:
+            rc = self.occ.xz_to_cell(p)
+            r0, r1 = max(0, min(r0, rc[0] - m)), min(n, max(r1, rc[0] + m + 1))
+            c0, c1 = max(0, min(c0, rc[1] - m)), min(n, max(c1, rc[1] + m + 1))
+        return r0, r1, c0, c1
+
+    def _choose_target(self, tm: dict) -> None:
+        c = self.cfg
+        reached = self.target is not None and np.linalg.norm(self.target - self.pose.xz) < c.exploration.reach_radius
+        timed_out = self.t - self.target_since > c.target_timeout
+        if self.target is not None and (reached or timed_out):
+            self.visited.append(self.target)
+            self.target = None
+        if self.target is not None and self.t - self.last_explore < c.explore_every:
+            return
+        t0 = time.perf_counter()
+        r0, r1, c0, c1 = self._window([self.pose.xz])
+        self.view.occupancy = self.occ.state()
+        state = self.view.occupancy[r0:r1, c0:c1]
+        blocked = self.occ.blocked[r0:r1, c0:c1]
+        s = c.occupancy.cell_size
+        a_rc = self.occ.xz_to_cell(self.pose.xz) - (r0, c0)
+        dist = arrival_field(speed_map(state, s, c.planner, blocked), tuple(a_rc), s)
+        tm["graph_fmm"] = (time.perf_counter() - t0) * 1e3
+        if c.explorer == "frontier":
+            target_rc = select_frontier(state, dist, c.frontier, s)
+        else:
+            target_rc = self._graph_target(state, blocked, dist, (r0, c0), tm)
+        if target_rc is None:
+            target_rc = select_frontier(state, dist, c.frontier, s)  # graph has no candidate: nearest frontier
+        self.target = None if target_rc is None else self.occ.cell_to_xz(np.asarray(target_rc) + (r0, c0))
+        self.target_since, self.last_explore = self.t, self.t
+        self.plan_cache = None
+        tm["explore"] = (time.perf_counter() - t0) * 1e3
+
+    def _graph_target(self, state: np.ndarray, blocked: np.ndarray, dist: np.ndarray, offset: tuple[int, int],
+                      tm: dict) -> np.ndarray | None:
+        c = self.cfg
+        s = c.occupancy.cell_size
+        t0 = time.perf_counter()
+        occupied = (state == OCCUPIED) | blocked
+        g = build_graph(state == FREE, occupied, s, c.graph)
+        tm["graph"] = (time.perf_counter() - t0) * 1e3
+        nodes_xz = self.occ.cell_to_xz(g.nodes + offset)
+        rc = np.rint(g.nodes).astype(np.int64)
+        d = dist[rc[:, 0], rc[:, 1]] if len(rc) else np.zeros(0)
+        expl = exploration_scores(state, g.nodes, s, c.exploration.n_rays, c.exploration.ray_length)
+        lat = np.zeros(len(rc))
+        heat = None
+        if self.latent_score_fn is not None and c.exploration.mode != "exploration" and len(rc):
+            t1 = time.perf_counter()
+            heat = self.latent_score_fn(self.map_state, self.query)
+            lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
+            tm["localization"] = (time.perf_counter() - t1) * 1e3
+        cand = d >= c.exploration.reach_radius
+        for v in self.visited:
+            cand &= np.linalg.norm(nodes_xz - v[None], axis=1) >= c.exploration.reach_radius
+        sc = select_node(expl, d, lat, cand, c.exploration)
+        self.view.nodes_xz, self.view.edges, self.view.heatmap = nodes_xz, g.edges(), heat
+        self.view.scores = {"exploration": sc.exploration, "inv_distance": sc.inv_distance, "latent": sc.latent,
+                            "total": sc.total}
+        return None if sc.chosen < 0 else g.nodes[sc.chosen]
+
+    # ------------------------------------------------------------------------------------------------ following
+    def _follow(self, tm: dict) -> Action:
+        c = self.cfg
+        t0 = time.perf_counter()
+        if self.target is None:
+            tm["planning"] = (time.perf_counter() - t0) * 1e3
+            return Action.TURN_LEFT
+        s = c.occupancy.cell_size
+        pc = self.plan_cache
+        stale = pc is None or self.t - pc["t"] >= c.replan_every or not np.array_equal(pc["target"], self.target)
+        if stale:
+            pc = self._replan()
+        a_rc = self.occ.xz_to_cell(self.pose.xz) - pc["offset"]
+        raw = descend(pc["field"], tuple(a_rc))
+        if len(raw) == 0:
+            if self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
+                tm["planning"] = (time.perf_counter() - t0) * 1e3
+                return Action.STOP
+            if self.goal_est is None:
+                self.visited.append(self.target)
+                self.target = None
+            tm["planning"] = (time.perf_counter() - t0) * 1e3
+            return Action.TURN_LEFT
+        path = string_pull(raw, pc["trav"]) if stale else raw
+        self.view.path_xz = self.occ.cell_to_xz(path + pc["offset"])
+        goal_pt = carrot(raw, a_rc.astype(np.float64), pc["trav"], c.planner.lookahead / s)
+        goal_xz = self.occ.cell_to_xz(goal_pt + pc["offset"]) if goal_pt is not None else self.target
+        if len(raw) <= 1:
+            goal_xz = self.target
+        action = steer(self.pose.xz, self.pose.yaw, goal_xz, self._forward_free(), c.planner)
+        near_goal = self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked
+        if near_goal and self.collisions >= 2:
+            action = Action.STOP
+        tm["planning"] = (time.perf_counter() - t0) * 1e3
+        return action
+
+    def _replan(self) -> dict:
+        c = self.cfg
+        s = c.occupancy.cell_size
+        r0, r1, c0, c1 = self._window([self.pose.xz, self.target])
+        self.view.occupancy = self.occ.state()
+        state = self.view.occupancy[r0:r1, c0:c1]
+        blocked = self.occ.blocked[r0:r1, c0:c1]
+        speed = speed_map(state, s, c.planner, blocked)
+        g_rc = self.occ.xz_to_cell(self.target) - (r0, c0)
+        g_rc = _nearest_traversable(speed > 0, g_rc, int(round(0.5 / s)))
+        field_ = arrival_field(speed, tuple(g_rc), s)
+        trav = speed > 0
+        a_rc = self.occ.xz_to_cell(self.pose.xz) - (r0, c0)
+        trav[a_rc[0], a_rc[1]] = True
+        self.plan_cache = {"t": self.t, "target": self.target.copy(), "field": field_, "trav": trav,
+                           "offset": np.array([r0, c0])}
+        return self.plan_cache
+
+    def _forward_free(self) -> bool:
+        """Whether the forward step's swept disc (body radius) avoids occupied cells."""
+        c = self.cfg
+        s = c.occupancy.cell_size
+        occ = self.occ.occupied()
+        f = self.pose.forward_xz()
+        n = int(math.ceil((FORWARD_STEP + c.planner.body_radius) / s))
+        pts = self.pose.xz[None] + f[None] * (np.arange(1, n + 1) * s)[:, None]
+        r = int(math.ceil(c.planner.body_radius / s))
+        dy, dx = np.mgrid[-r: r + 1, -r: r + 1]
+        disc = np.stack([dy[dy ** 2 + dx ** 2 <= r * r], dx[dy ** 2 + dx ** 2 <= r * r]], 1)
+        rc = self.occ.xz_to_cell(pts)[:, None] + disc[None]
+        rc = rc.reshape(-1, 2)
+        N = occ.shape[0]
+        ok = (rc >= 0).all(1) & (rc < N).all(1)
+        return not bool(occ[rc[ok, 0], rc[ok, 1]].any())
+
+
+def _nearest_traversable(trav: np.ndarray, rc: np.ndarray, radius: int) -> np.ndarray:
+    """``rc`` if traversable, else the nearest traversable cell within ``radius`` cells (else ``rc``)."""
+    R, C = trav.shape
+    r, c = int(np.clip(rc[0], 0, R - 1)), int(np.clip(rc[1], 0, C - 1))
+    if trav[r, c]:
+        return np.array([r, c])
+    r0, r1, c0, c1 = max(0, r - radius), min(R, r + radius + 1), max(0, c - radius), min(C, c + radius + 1)
+    cand = np.argwhere(trav[r0:r1, c0:c1])
+    if len(cand) == 0:
+        return np.array([r, c])
+    cand = cand + (r0, c0)
+    return cand[int(np.argmin(np.linalg.norm(cand - (r, c), axis=1)))]

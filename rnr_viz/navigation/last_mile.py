@@ -1,0 +1,170 @@
+"""Last-mile goal estimation (RNR-Map supp. "Stopper Module", after SLING, Wasserman et al. 2022): keypoints matched
+between the current view and the goal image, the current ones back-projected with depth, the goal camera's pose by
+Perspective-n-Point (EPnP) inside RANSAC, and the goal camera centre ``-R^T t`` in the current camera frame.
+
+This is the **OpenCV SIFT variant** of SLING's last mile: SLING and RNR-Map used SuperGlue matches; here SIFT
+(``cv2.SIFT_create``) with Lowe's ratio test on images up-sampled ``upscale`` times (128 px views give too few
+keypoints otherwise), a known weaker matcher. Failure (back to exploration) when fewer than ``min_inliers`` (20)
+RANSAC inliers remain or the estimated distance is ``>= max_distance`` (4 m).
+"""
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from jaxtyping import Float, UInt8
+
+from rnr_viz.geometry.camera import Intrinsics, unproject
+from rnr_viz.geometry.transforms import Pose2D, T_agent_cam
+
+
+@dataclass(frozen=True)
+class LastMileConfig:
+    """Matching and PnP parameters."""
+
+    ratio: float = 0.8
+    """Lowe ratio-test threshold."""
+    min_matches: int = 20
+    """Fewer ratio-test matches (with valid depth) than this fail before PnP."""
+    min_inliers: int = 20
+    """Fewer RANSAC inliers than this fail (the paper's threshold)."""
+    max_distance: float = 4.0
+    """Estimates this far or farther fail, metres."""
+    upscale: float = 2.0
+    """Images are resized by this factor before SIFT."""
+    reprojection_error: float = 8.0
+    """RANSAC inlier threshold in goal-image pixels (of the original resolution); 8 px recovered 6 of 16 apartment
+    pairs 0.5-2 m apart vs 2 of 16 at 4 px (measured, NAVIGATION.md)."""
+    ransac_iterations: int = 200
+    """RANSAC iterations."""
+    n_features: int = 500
+    """SIFT features per image."""
+    seed: int = 0
+    """Seeds OpenCV's RNG before RANSAC (deterministic estimates)."""
+    near_distance: float = 0.5
+    """Consistency check: an estimate closer than this (metres) and turned less than ``near_angle_deg`` ..."""
+    near_angle_deg: float = 15.0
+    """... must come with near-identical images (repetitive textures give such degenerate 'identity' poses)."""
+    max_near_difference: float = 20.0
+    """Largest mean absolute grey-level difference (0-255) accepted for such a near-identity estimate."""
+
+
+@dataclass
+class LastMileResult:
+    """Outcome of one estimation."""
+
+    ok: bool
+    matches: int
+    inliers: int
+    reason: str
+    """"ok" or why it failed."""
+    goal_cam: Float[np.ndarray, "3"] | None = None
+    """Goal camera centre in the current OpenCV camera frame, metres."""
+    R_goal_cur: Float[np.ndarray, "3 3"] | None = None
+    """Rotation mapping current-camera points into the goal camera frame."""
+
+    @property
+    def distance(self) -> float:
+        """Horizontal distance to the goal camera, metres (inf when unknown)."""
+        if self.goal_cam is None:
+            return float("inf")
+        return float(np.hypot(self.goal_cam[0], self.goal_cam[2]))
+
+
+def _gray(rgb: UInt8[np.ndarray, "H W 3"], scale: float) -> np.ndarray:
+    g = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    if scale != 1.0:
+        g = cv2.resize(g, None, fx=scale, fy=scale, interpolation=cv2.INTER_LINEAR)
+    return g
+
+
+class GoalMatcher:
+    """SIFT features of the goal image, computed once per episode, matched against each current view.
+
+    Args:
+        goal_rgb: the goal image.
+        K: intrinsics of the goal and current images (same camera).
+        cfg: parameters.
+    """
+
+    def __init__(self, goal_rgb: UInt8[np.ndarray, "H W 3"], K: Intrinsics, cfg: LastMileConfig = LastMileConfig()
+                 ) -> None:
+        if goal_rgb.shape[:2] != K.hw:
+            raise ValueError(f"goal image is {goal_rgb.shape[:2]} but intrinsics are for {K.hw}")
+        self.cfg, self.K = cfg, K
+        self._sift = cv2.SIFT_create(nfeatures=cfg.n_features)
+        self._matcher = cv2.BFMatcher(cv2.NORM_L2)
+        kp, self._goal_desc = self._sift.detectAndCompute(_gray(goal_rgb, cfg.upscale), None)
+        self._goal_gray = _gray(goal_rgb, 1.0).astype(np.float32)
+        self._goal_uv = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) / cfg.upscale
+
+    def match(self, rgb: UInt8[np.ndarray, "H W 3"]) -> tuple[np.ndarray, np.ndarray]:
+        """Ratio-test matches: current (u, v) and goal (u, v) image coordinates, (M, 2) each."""
+        kp, desc = self._sift.detectAndCompute(_gray(rgb, self.cfg.upscale), None)
+        if desc is None or self._goal_desc is None or len(kp) < 2 or len(self._goal_desc) < 2:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        cur_uv = np.array([k.pt for k in kp], np.float64) / self.cfg.upscale
+        pairs = self._matcher.knnMatch(desc, self._goal_desc, k=2)
+        good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < self.cfg.ratio * p[1].distance]
+        if not good:
+            return np.zeros((0, 2)), np.zeros((0, 2))
+        qi = np.array([m.queryIdx for m in good])
+        ti = np.array([m.trainIdx for m in good])
+        return cur_uv[qi], self._goal_uv[ti]
+
+    def estimate(self, rgb: UInt8[np.ndarray, "H W 3"], depth: Float[np.ndarray, "H W"]) -> LastMileResult:
+        """Goal camera pose relative to the current camera from one RGB-D view."""
+        cur_uv, goal_uv = self.match(rgb)
+        res = solve_goal_pose(cur_uv, goal_uv, depth, self.K, self.cfg)
+        if res.ok and res.distance < self.cfg.near_distance:
+            angle = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(res.R_goal_cur)) - 1.0) / 2.0))))
+            diff = float(np.abs(_gray(rgb, 1.0).astype(np.float32) - self._goal_gray).mean())
+            if angle < self.cfg.near_angle_deg and diff > self.cfg.max_near_difference:
+                return LastMileResult(False, res.matches, res.inliers,
+                                      f"near-identity pose but images differ ({diff:.0f} grey levels)")
+        return res
+
+
+def solve_goal_pose(cur_uv: Float[np.ndarray, "M 2"], goal_uv: Float[np.ndarray, "M 2"], depth: Float[np.ndarray, "H W"],
+                    K: Intrinsics, cfg: LastMileConfig = LastMileConfig()) -> LastMileResult:
+    """EPnP + RANSAC on matched keypoints: current keypoints back-projected with ``depth`` (z-depth, metres) are the
+    3-D points, the goal keypoints their 2-D projections in the goal image.
+
+    Returns ``goal_cam = -R^T t``, the goal camera centre in the current camera frame, where (R, t) maps current
+    camera points into the goal camera frame.
+    """
+    H, W = depth.shape
+    if len(cur_uv) != len(goal_uv):
+        raise ValueError(f"{len(cur_uv)} current vs {len(goal_uv)} goal points")
+    if len(cur_uv):
+        px = np.clip(np.floor(cur_uv).astype(np.int64), 0, [W - 1, H - 1])
+        d = depth[px[:, 1], px[:, 0]].astype(np.float64)
+        keep = (d > 0) & np.isfinite(d)
+        cur_uv, goal_uv, d = cur_uv[keep], goal_uv[keep], d[keep]
+    n = len(cur_uv)
+    if n < max(cfg.min_matches, 4):
+        return LastMileResult(False, n, 0, f"{n} matches < {cfg.min_matches}")
+    obj = unproject(K, cur_uv, d)
+    cv2.setRNGSeed(cfg.seed)
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj.astype(np.float64), goal_uv.astype(np.float64), K.matrix(), None,
+                                             iterationsCount=cfg.ransac_iterations,
+                                             reprojectionError=cfg.reprojection_error, confidence=0.999,
+                                             flags=cv2.SOLVEPNP_EPNP)
+    n_in = 0 if inl is None else len(inl)
+    if not ok or n_in < cfg.min_inliers:
+        return LastMileResult(False, n, n_in, f"{n_in} inliers < {cfg.min_inliers}")
+    R, _ = cv2.Rodrigues(rvec)
+    centre = -R.T @ tvec.reshape(3)
+    res = LastMileResult(True, n, n_in, "ok", centre, R)
+    if res.distance >= cfg.max_distance:
+        return LastMileResult(False, n, n_in, f"distance {res.distance:.2f} m >= {cfg.max_distance}", centre, R)
+    return res
+
+
+def goal_in_map(result: LastMileResult, pose: Pose2D) -> Float[np.ndarray, "2"]:
+    """The goal camera's floor position (x_m, z_m) in the map frame, from the current map-frame pose."""
+    if result.goal_cam is None:
+        raise ValueError("no goal estimate in a failed last-mile result")
+    p_agent = T_agent_cam() @ np.append(result.goal_cam, 1.0)
+    return pose.apply(np.array([p_agent[0], p_agent[2]]))

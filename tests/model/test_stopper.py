@@ -1,0 +1,60 @@
+"""F_stop: egocentric crop, shapes, checkpoint round trip, and a few-step overfit whose loss falls."""
+
+import math
+
+import pytest
+import torch
+
+from rnr_viz.model.stopper import Stopper, StopperConfig, egocentric_crop, load_stopper, save_stopper
+
+
+def test_crop_identity_and_rotation():
+    torch.manual_seed(0)
+    lat = torch.randn(1, 4, 64, 64)
+    cnt = torch.ones(1, 64, 64)
+    c_lat, c_cnt = egocentric_crop(lat, cnt, torch.zeros(1, 3), 9, 0.25)
+    assert torch.equal(c_lat[0], lat[0, :, 28:37, 28:37]) and torch.equal(c_cnt[0], cnt[0, 28:37, 28:37])
+    # agent at +90 deg (looking along map -X): its "ahead" (crop row 0 side) is the map's low columns
+    r_lat, _ = egocentric_crop(lat, cnt, torch.tensor([[0.0, 0.0, math.pi / 2]]), 9, 0.25)
+    assert torch.allclose(r_lat[0], torch.rot90(lat[0, :, 28:37, 28:37], -1, dims=(-2, -1)))  # inverse of Rot(+90)
+    # outside the map: unobserved
+    _, far = egocentric_crop(lat, cnt, torch.tensor([[100.0, 0.0, 0.0]]), 9, 0.25)
+    assert float(far.sum()) == 0.0
+
+
+def test_shapes_and_checkpoint(tmp_path):
+    cfg = StopperConfig()
+    m = Stopper(cfg)
+    B, n = 3, cfg.cells
+    out = m(torch.randn(B, 32, n, n), torch.ones(B, n, n), torch.randn(B, 32, n, n), torch.ones(B, n, n))
+    assert out.shape == (B,)
+    with pytest.raises(ValueError):
+        m(torch.randn(B, 32, 32, 32), torch.ones(B, 32, 32), torch.randn(B, 32, n, n), torch.ones(B, n, n))
+    p = save_stopper(m, tmp_path / "stopper.pt", {"step": 1})
+    m2 = load_stopper(p)
+    x = (torch.randn(1, 32, n, n), torch.ones(1, n, n), torch.randn(1, 32, n, n), torch.ones(1, n, n))
+    m.eval()
+    assert torch.allclose(m(*x), m2(*x))
+    prob = m2.probability(torch.randn(32, 128, 128), torch.ones(128, 128), torch.zeros(3), x[2][0], x[3][0])
+    assert 0.0 <= prob <= 1.0
+    with pytest.raises(FileNotFoundError):
+        load_stopper(tmp_path / "missing.pt")
+
+
+def test_overfit_loss_falls():
+    torch.manual_seed(0)
+    n = 17
+    m = Stopper(StopperConfig(cells=n, embed_dim=32, conv_channels=32))
+    q = torch.randn(8, 32, n, n)
+    crop = torch.where(torch.arange(8).view(8, 1, 1, 1) % 2 == 0, q, torch.randn(8, 32, n, n))  # positives = same map
+    y = (torch.arange(8) % 2 == 0).float()
+    ones = torch.ones(8, n, n)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(20):
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(m(crop, ones, q, ones), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < 0.5 * losses[0]

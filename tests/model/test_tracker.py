@@ -1,0 +1,85 @@
+"""F_track: recovers a perturbed pose with an analytic differentiable renderer; mapper loop and skip rule."""
+
+import math
+
+import numpy as np
+import torch
+
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
+from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
+from rnr_viz.model.decoder import camera_rays_map
+from rnr_viz.model.rnr_map import RNRMap
+from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig
+from rnr_viz.scene.renderer import Renderer
+
+K = Intrinsics.from_hfov(32, 32)
+ROOM = (-2.0, 3.0, -3.0, 2.5)  # x0, x1, z0, z1 walls of an analytic room
+
+
+def room_render(pose: torch.Tensor, pix: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Differentiable ray casting of four textured walls: (rgb (N,3), z-depth (N,))."""
+    o, d = camera_rays_map(pose2d_to_cam_torch(pose), K, pix)
+    x0, x1, z0, z1 = ROOM
+    big = torch.full_like(d[:, 0], 1e3)
+    ts = []
+    for axis, plane in ((0, x0), (0, x1), (2, z0), (2, z1)):
+        t = (plane - o[:, axis]) / d[:, axis]
+        ts.append(torch.where(t > 0, t, big))
+    t = torch.stack(ts, 1)
+    tmin, wall = t.min(1)
+    p = o + tmin[:, None] * d
+    u = torch.where(wall < 2, p[:, 2], p[:, 0])  # coordinate along the wall
+    phase = wall.float()
+    rgb = torch.stack([0.5 + 0.4 * torch.sin(3.0 * u + phase), 0.5 + 0.4 * torch.cos(2.0 * u + 2 * phase),
+                       0.5 + 0.3 * torch.sin(1.5 * p[:, 1] + u)], 1)
+    return rgb, tmin
+
+
+def test_tracking_recovers_perturbed_pose():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    rng = np.random.default_rng(0)
+    tracker = Tracker(None, TrackerConfig(iterations=30, lr=0.02))
+    for _ in range(4):
+        dxz = rng.normal(size=2)
+        init = true + torch.tensor([*(0.2 * dxz / np.linalg.norm(dxz)), math.radians(5.0) * rng.choice([-1, 1])],
+                                   dtype=torch.float32)
+        pix = tracker.sample_pixels(gt_depth.view(32, 32))
+        pose, loss, info = tracker.optimise(room_render, gt_rgb[pix], gt_depth[pix], pix, init)
+        e0 = float(torch.linalg.norm(init[:2] - true[:2]))
+        e1 = float(torch.linalg.norm(pose[:2] - true[:2]))
+        assert e1 < 0.5 * e0, (e0, e1)
+        assert abs(float(pose[2] - true[2])) < math.radians(2.5)
+        assert loss <= info.init_loss and loss == min(info.losses)
+
+
+def test_tracker_keeps_initial_pose_when_it_is_best():
+    true = torch.tensor([0.0, 0.0, 0.0])
+    pix = torch.arange(0, 32 * 32, 5)
+    gt_rgb, gt_depth = room_render(true, pix)
+    pose, loss, info = Tracker(None, TrackerConfig(iterations=3, lr=0.05)).optimise(room_render, gt_rgb, gt_depth,
+                                                                                     pix, true)
+    assert info.best_iter == 0 and torch.equal(pose, true) and loss < 1e-6
+
+
+def test_tracked_mapper_loop_and_skip_rule(box_room):
+    torch.manual_seed(0)
+    model = RNRMap(RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))).eval()
+    r = Renderer(box_room, K)
+    start = Pose2D(2.0, 2.0, 0.3)
+    poses = [start, start.compose(Pose2D.from_odometry(0.25, 0.0, 0.0)),
+             start.compose(Pose2D.from_odometry(0.25, 0.0, math.radians(10)))]
+    obs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
+    tracker = Tracker(model, TrackerConfig(pixels=50, iterations=2))
+    empty = model.new_map()
+    _, _, info = tracker.track(empty, obs[0].rgb, obs[0].depth, np.zeros(3))
+    assert info.skipped and info.coverage == 0.0
+    mapper = TrackedMapper(model, tracker)
+    mapper.reset(obs[0].rgb, obs[0].depth)
+    assert float((mapper.state.counts > 0).sum()) > 0
+    odo = poses[1].relative_to(poses[0]).to_odometry()
+    p = mapper.step(obs[1].rgb, obs[1].depth, odo)
+    assert mapper.last_info is not None and not mapper.last_info.skipped
+    assert math.hypot(p.x - (-0.0), p.z + 0.25) < 0.2 and mapper.steps == 1

@@ -1,0 +1,59 @@
+"""Resumable evaluation: an interrupted JSONL run is continued, not redone; the process executor runs jobs."""
+
+import json
+
+import pytest
+
+from rnr_viz.eval import EvalConfig, ProcessExecutor, SerialExecutor, make_executor, read_results_jsonl, run_resumable
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.tasks.episodes import Episode
+from rnr_viz.tasks.runner import EpisodeResult
+
+
+def _ep(i: int) -> Episode:
+    return Episode(f"e{i}", "none.glb", Pose2D(0, 0, 0), Pose2D(1, 0, 0), 0.0, 2.0, 2.0, "straight", "easy")
+
+
+def _res(e: Episode) -> EpisodeResult:
+    return EpisodeResult(e.episode_id, e.scene_id, e.split, e.path_type, e.difficulty, 1.0, 1.0, 1.0, 1.0, 1.0,
+                         0.1, 0.1, 2.0, 2.0, 10, True, 0.01)
+
+
+class FakeExecutor:
+    """Records which episodes it was asked to run; optionally 'crashes' after k results."""
+
+    def __init__(self, crash_after: int | None = None) -> None:
+        self.crash_after, self.seen = crash_after, []
+
+    def run(self, episodes, cfg):
+        for k, e in enumerate(episodes):
+            if self.crash_after is not None and k == self.crash_after:
+                raise KeyboardInterrupt
+            self.seen.append(e.episode_id)
+            yield _res(e)
+
+
+def test_resume_continues(tmp_path):
+    eps = [_ep(i) for i in range(6)]
+    jsonl = tmp_path / "run.episodes.jsonl"
+    first = FakeExecutor(crash_after=2)
+    with pytest.raises(KeyboardInterrupt):
+        run_resumable(eps, EvalConfig(), first, jsonl)
+    assert [r.episode_id for r in read_results_jsonl(jsonl)] == ["e0", "e1"]
+    with open(jsonl, "a") as f:
+        f.write('{"episode_id": "e2", "sc')  # a line torn by the interruption is ignored
+    second = FakeExecutor()
+    out = run_resumable(eps, EvalConfig(), second, jsonl)
+    assert second.seen == ["e2", "e3", "e4", "e5"]
+    assert [r.episode_id for r in out] == [e.episode_id for e in eps]
+    third = FakeExecutor()
+    run_resumable(eps, EvalConfig(), third, jsonl)
+    assert third.seen == []
+    ids = [json.loads(line)["episode_id"] for line in jsonl.read_text().splitlines() if line.endswith("}")]
+    assert sorted(ids) == [e.episode_id for e in eps]
+
+
+def test_executors():
+    assert isinstance(make_executor(1), SerialExecutor) and isinstance(make_executor(2), ProcessExecutor)
+    with pytest.raises(ValueError):
+        make_executor(0)

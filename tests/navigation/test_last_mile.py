@@ -1,0 +1,70 @@
+"""Last mile: EPnP + RANSAC on synthetic correspondences recovers a known relative pose; the 20-match rule."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rnr_viz.geometry.camera import Intrinsics, project
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.navigation.last_mile import GoalMatcher, LastMileConfig, LastMileResult, goal_in_map, solve_goal_pose
+
+
+def _synthetic(n: int, seed: int = 0, outliers: int = 0):
+    """Current keypoints on pixel centres with random depths; the goal camera 1.5 m ahead-left, turned 20 deg."""
+    rng = np.random.default_rng(seed)
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    pix = rng.choice(128 * 128, n, replace=False)
+    v, u = np.divmod(pix, 128)
+    uv = np.stack([u + 0.5, v + 0.5], 1)
+    depth = np.zeros((128, 128), np.float32)
+    depth[v, u] = rng.uniform(2.5, 6.0, n)
+    d = depth[v, u].astype(np.float64)
+    p_cur = np.stack([(uv[:, 0] - K.cx) / K.fx * d, (uv[:, 1] - K.cy) / K.fy * d, d], 1)
+    # goal camera: centre c (current camera frame), rotated by yaw a about the camera's vertical axis
+    a = math.radians(20.0)
+    c = np.array([-0.6, 0.0, 1.4])
+    R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
+    p_goal = (p_cur - c) @ R.T
+    goal_uv, _ = project(K, p_goal)
+    if outliers:
+        goal_uv[:outliers] = rng.uniform(0, 128, (outliers, 2))
+    return K, uv, goal_uv, depth, c
+
+
+def test_recovers_known_pose():
+    K, uv, goal_uv, depth, c = _synthetic(60, outliers=10)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert res.ok and res.inliers >= 45
+    assert np.allclose(res.goal_cam, c, atol=0.02)
+    assert res.distance == pytest.approx(math.hypot(c[0], c[2]), abs=0.02)
+
+
+def test_fails_below_twenty_matches():
+    K, uv, goal_uv, depth, _ = _synthetic(19)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert not res.ok and res.matches == 19 and "matches" in res.reason
+
+
+def test_fails_when_too_far():
+    K, uv, goal_uv, depth, _ = _synthetic(40)
+    res = solve_goal_pose(uv, goal_uv, depth, K, LastMileConfig(max_distance=1.0))
+    assert not res.ok and "distance" in res.reason
+
+
+def test_goal_in_map():
+    # camera frame (x right, z forward) -> agent frame (x, -z): 1 m ahead of an agent at the origin is z_m = -1
+    res = LastMileResult(True, 30, 30, "ok", np.array([0.5, 0.0, 1.0]), np.eye(3))
+    assert np.allclose(goal_in_map(res, Pose2D.identity()), [0.5, -1.0])
+    assert np.allclose(goal_in_map(res, Pose2D(1.0, 2.0, math.pi)), [0.5, 3.0])
+
+
+def test_matcher_runs_on_rendered_views(box_room):
+    from rnr_viz.scene.renderer import Renderer
+
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    r = Renderer(box_room, K)
+    g = r.render(Pose2D(2.0, 2.5, 0.0).camera_matrix(0.0))
+    m = GoalMatcher(g.rgb, K)
+    cur_uv, goal_uv = m.match(g.rgb)  # the goal view against itself: many identical matches
+    assert len(cur_uv) >= 20 and np.allclose(cur_uv, goal_uv, atol=1e-3)
