@@ -1,36 +1,40 @@
-"""The rnr-viz viser app: server, state and panels composed (issue 2's drive stage; issue 6 grows it).
+"""The rnr-viz viser app (issue 6): configuration, construction, scene switching and the CLI behind ``python app.py``.
 
 ``build_app(cfg)`` builds everything and returns at once (tests use ``port=0`` and ``stop()``); ``run(cfg)`` blocks
-until Ctrl-C; ``main(argv)`` is the CLI behind ``python app.py``. GUI callbacks change :class:`AppState` under its
-lock and call :meth:`RnrVizApp.sync`, the one place that draws the state.
+until Ctrl-C; ``main(argv)`` parses the options. The running app is :class:`~rnr_viz.viewer.controller.RnrVizApp`.
 """
 
-import math
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
+import torch
 import tyro
 import viser
 
 from rnr_viz.conventions import IMAGE_HW, MAX_DEPTH
-from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.scene.mesh_io import SceneLoadError, load_scene
+from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
 from rnr_viz.scene.simulator import SimConfig, Simulator
-from rnr_viz.scene.types import Action, Observation, SceneMesh
+from rnr_viz.scene.types import SceneMesh
+from rnr_viz.tasks.episodes import EpisodeFormatError, load_episodes
 from rnr_viz.viewer import scene_nodes
-from rnr_viz.viewer.mesh_view import scene_to_glbs
-from rnr_viz.viewer.panels.drive import DrivePanel, build_drive_panel
-from rnr_viz.viewer.panels.view import ViewPanel, build_view_panel
+from rnr_viz.viewer.controller import RnrVizApp
+from rnr_viz.viewer.localization import QueryLocalizer, load_query_localizer
+from rnr_viz.viewer.mapping import MapPipeline, MappingConfig
+from rnr_viz.viewer.records import Recording, RecordingFormatError
+from rnr_viz.viewer.scenes import REPO_ROOT, SceneEntry, SceneFileError, catalogue, episodes_for_scene, key_for_path
+from rnr_viz.viewer.scenes import load_scene_file
+from rnr_viz.viewer.session import Session, SessionConfig
 from rnr_viz.viewer.state import AppState, ViewSettings
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENE = REPO_ROOT / "scenes" / "apartment_a.glb"
 """The scene ``python app.py`` shows without ``--scene``."""
+DEFAULT_EPISODES = REPO_ROOT / "episodes" / "test.json.gz"
+TRAINING_WEIGHTS = REPO_ROOT / "runs" / "autoencoder" / "autoencoder.pt"
+"""Checkpoint the autoencoder training rewrites while it runs (used when the shipped weights are missing)."""
 BRAND_COLOR = (64, 110, 200)
 
 
@@ -39,7 +43,7 @@ class AppConfig:
     """Command-line options of ``python app.py``."""
 
     scene: Path = DEFAULT_SCENE
-    """Scene mesh to load (.glb, .gltf, .obj or .ply)."""
+    """Scene mesh to load first (.glb, .gltf, .obj or .ply); it is also offered in the scene picker."""
     up_axis: Literal["y", "z"] = "y"
     """Up axis of the scene file: 'y' (Habitat, glTF) or 'z'."""
     host: str = "127.0.0.1"
@@ -47,9 +51,21 @@ class AppConfig:
     port: int = 8080
     """HTTP / websocket port; 0 picks a free one."""
     seed: int = 0
-    """Seed of the simulator (start pose, noise)."""
+    """Seed of the simulator (noise), stochastic agents and random episodes."""
     noise: bool = False
-    """Enable the Active Neural SLAM actuation and odometry noise."""
+    """Start with the Active Neural SLAM actuation and odometry noise on."""
+    agent: str = "manual"
+    """Initial agent: manual, oracle, random (or rnr once registered)."""
+    episodes: Path = DEFAULT_EPISODES
+    """Episode file (habitat-lab layout) offered by the episode picker."""
+    episode: Path | None = None
+    """Replay an exported recording (.npz) instead of starting a live episode."""
+    weights: Path | None = None
+    """RNR-Map autoencoder checkpoint (default: rnr_viz/weights/autoencoder.pt, else the training run's)."""
+    localizer_weights: Path | None = None
+    """F_loc checkpoint (default: rnr_viz/weights/localizer.pt)."""
+    map_pose: Literal["odometry", "gt"] = "odometry"
+    """Pose at which the viewer registers frames into its RNR-Map (for agents that do not map themselves)."""
     image_hw: tuple[int, int] = IMAGE_HW
     """Observation size (H, W), pixels."""
     depth_max_m: float = MAX_DEPTH
@@ -60,159 +76,159 @@ class AppConfig:
     """Light the 3-D view with viser's HDRI and default lights instead of the baked shade (slow without a GPU)."""
     ambient_intensity: float = 3.0
     """Ambient light intensity of the 3-D view without the environment map (about pi shows the baked colours 1:1)."""
+    torch_threads: int = 1
+    """Torch CPU threads (the loop, the map render and each browser's novel view run on separate threads)."""
     verbose: bool = False
     """Let viser log client connections and disconnections."""
 
 
-class SceneFileError(ValueError):
-    """The scene given on the command line cannot be used (missing, unreadable, no floor)."""
-
-
-def load_app_scene(cfg: AppConfig) -> SceneMesh:
-    """Load ``cfg.scene`` with ``cfg.up_axis``.
+def load_model(cfg: AppConfig) -> tuple[RNRMap, str]:
+    """The RNR-Map autoencoder and a note on where it came from.
 
     Raises:
-        SceneFileError: with a message naming the file and the reason.
+        SceneFileError: never; FileNotFoundError / ValueError for an explicit ``--weights`` that cannot be read.
     """
-    path = Path(cfg.scene)
-    if not path.is_file():
-        hint = " (generate the demo scenes first, or pass --scene PATH)" if path == DEFAULT_SCENE else ""
-        raise SceneFileError(f"scene file not found: {path}{hint}")
-    try:
-        return load_scene(path, up_axis=cfg.up_axis)
-    except SceneLoadError as exc:
-        raise SceneFileError(str(exc)) from exc
-
-
-class RnrVizApp:
-    """A running viewer: the viser server, the :class:`AppState` and the panels."""
-
-    def __init__(self, cfg: AppConfig, server: viser.ViserServer, state: AppState) -> None:
-        self.cfg = cfg
-        self.server = server
-        self.state = state
-        self.glbs = scene_to_glbs(state.scene)
-        with state.lock:
-            settings = state.settings
-        self.mesh_handle, self.ceiling_handle = scene_nodes.draw_scene(server, self.glbs, settings.show_ceiling)
-        with server.gui.add_folder("Drive"):
-            self.drive: DrivePanel = build_drive_panel(server, state, self.act, self.reset)
-        with server.gui.add_folder("View", expand_by_default=False):
-            self.view: ViewPanel = build_view_panel(server, state, self.sync, self.look_from_above,
-                                                    has_ceiling=self.ceiling_handle is not None)
-        K = state.sim.intrinsics
-        with state.lock:
-            T_world_cam = state.camera_matrix()
-            self.frustum = scene_nodes.draw_frustum(server, scene_nodes.AGENT_FRUSTUM, T_world_cam, K, state.obs.rgb)
-        self.body = scene_nodes.draw_agent_body(server, state.sim.cfg.agent_radius, state.sim.cfg.camera_height)
-        self.sync()
-        server.on_client_connect(lambda client: self.look_from_above(client))
-
-    @property
-    def port(self) -> int:
-        return self.server.get_port()
-
-    @property
-    def url(self) -> str:
-        host = self.cfg.host if self.cfg.host not in ("0.0.0.0", "") else "127.0.0.1"
-        return f"http://{host}:{self.port}"
-
-    def act(self, action: Action) -> Observation:
-        """Step the agent with ``action`` and redraw (the drive buttons call this)."""
-        with self.state.lock:
-            obs = self.state.apply(action)
-            self._draw_locked()
-        return obs
-
-    def reset(self, pose: Pose2D | None = None) -> Observation:
-        """Put the agent at ``pose`` (default: its last start pose), clear the path and redraw (Reset calls this)."""
-        with self.state.lock:
-            obs = self.state.reset(pose)
-            self._draw_locked()
-        return obs
-
-    def sync(self) -> None:
-        """Redraw everything the state shows."""
-        with self.state.lock:
-            self._draw_locked()
-
-    def _draw_locked(self) -> None:
-        """Draw the state into the scene and panels (caller holds ``state.lock``)."""
-        st = self.state
-        settings: ViewSettings = st.settings
-        T_world_cam = st.camera_matrix()
-        with self.server.atomic():
-            self.drive.show(st.obs, st.step, settings.depth_max_m)
-            scene_nodes.update_frustum(self.frustum, T_world_cam, st.obs.rgb)
-            scene_nodes.place_agent_body(self.body, st.pose, st.scene.floor_y, st.sim.cfg.camera_height)
-            path = scene_nodes.draw_path(self.server, scene_nodes.GT_PATH, st.gt_path, st.scene.floor_y,
-                                         scene_nodes.GT_PATH_COLOR)
-            path.visible = settings.show_gt_path
-            if self.ceiling_handle is not None:
-                self.ceiling_handle.visible = settings.show_ceiling
-
-    def look_from_above(self, client: viser.ClientHandle | None) -> None:
-        """Put a client's camera above and behind the agent, looking down at it (all clients if ``None``)."""
-        with self.state.lock:
-            pose, scene = self.state.pose, self.state.scene
-        lo, hi = scene.bounds()
-        extent = float(max(hi[0] - lo[0], hi[2] - lo[2]))
-        height = float(np.clip(0.4 * extent, 4.0, 8.0))
-        target = np.array([pose.x, scene.floor_y, pose.z])
-        back = -np.array([-math.sin(pose.yaw), 0.0, -math.cos(pose.yaw)])
-        position = target + np.array([0.0, height, 0.0]) + back * 0.4 * height
-        clients = [client] if client is not None else list(self.server.get_clients().values())
-        for c in clients:
-            with c.atomic():
-                c.camera.position = position
-                c.camera.look_at = target
-
-    def stop(self) -> None:
-        """Stop the server (idempotent enough for tests)."""
-        self.server.stop()
+    if cfg.weights is not None:
+        return load_checkpoint(cfg.weights), f"RNR-Map weights: {cfg.weights}"
+    for path in (default_weights_path(), TRAINING_WEIGHTS):
+        if path.is_file():
+            try:
+                return load_checkpoint(path), f"RNR-Map weights: {path}"
+            except ValueError:
+                continue  # a checkpoint being rewritten: try the next
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.seed)
+        model = RNRMap().eval()
+    return model, (f"RNR-Map weights not found at {default_weights_path()}: the map renders come from an "
+                             "untrained model")
 
 
 def _configure_server(server: viser.ViserServer, cfg: AppConfig) -> None:
     """Theme, up direction and lighting."""
     server.gui.configure_theme(show_share_button=False, dark_mode=cfg.dark_mode, brand_color=BRAND_COLOR,
-                               control_width="medium", show_logo=False)
+                               control_width="large", show_logo=False)
     server.scene.set_up_direction("+y")
     if cfg.environment_map:
-        return  # viser's HDRI and default lights on top of the baked shade
-    # The scene's colours carry the renderer's baked shade: light them evenly, like the agent's camera sees them.
+        return
     server.scene.configure_environment_map(None)
     server.scene.configure_default_lights(enabled=False)
     server.scene.add_light_ambient(scene_nodes.AMBIENT_LIGHT, intensity=cfg.ambient_intensity)
 
 
-def build_app(cfg: AppConfig, scene: SceneMesh | None = None) -> RnrVizApp:
+def make_sim(scene: SceneMesh, cfg: AppConfig) -> Simulator:
+    sim_cfg = SimConfig(image_hw=tuple(cfg.image_hw), actuation_noise=cfg.noise, odometry_noise=cfg.noise,
+                        seed=cfg.seed)
+    return Simulator(scene, sim_cfg)
+
+
+def _read_episodes(path: Path) -> tuple[list, str | None]:
+    try:
+        return load_episodes(path), None
+    except (FileNotFoundError, EpisodeFormatError) as e:
+        return [], f"no episode file: {e}"
+
+
+def build_app(cfg: AppConfig, scene: SceneMesh | None = None, model: RNRMap | None = None,
+              localizer: QueryLocalizer | None = None) -> RnrVizApp:
     """Build the server, state and panels and return without blocking.
 
     Args:
         cfg: the options.
         scene: a scene to show instead of loading ``cfg.scene`` (tests pass the box room).
+        model: an RNR-Map to use instead of loading weights (tests pass a randomly initialised one).
+        localizer: a query localizer instead of loading F_loc weights (tests pass an untrained one).
 
     Raises:
         SceneFileError: when ``scene`` is None and ``cfg.scene`` cannot be loaded.
+        FileNotFoundError, ValueError: an explicit ``--weights`` / ``--episode`` file is missing or invalid.
     """
-    mesh = scene if scene is not None else load_app_scene(cfg)
-    sim_cfg = SimConfig(image_hw=tuple(cfg.image_hw), actuation_noise=cfg.noise, odometry_noise=cfg.noise,
-                        seed=cfg.seed)
-    sim = Simulator(mesh, sim_cfg)
-    state = AppState.create(mesh, sim, settings=ViewSettings(depth_max_m=cfg.depth_max_m))
+    torch.set_num_threads(max(1, cfg.torch_threads))
+    recording = Recording.load(cfg.episode) if cfg.episode is not None else None
+    if recording is not None and cfg.scene == DEFAULT_SCENE and recording.config.get("scene_path"):
+        cfg = replace(cfg, scene=Path(recording.config["scene_path"]))  # replay in the recorded scene
+    mesh = scene if scene is not None else load_scene_file(cfg.scene, cfg.up_axis)
+    model_note = "RNR-Map: model given by the caller"
+    if model is None:
+        model, model_note = load_model(cfg)
+    loc_note = "localizer given by the caller"
+    if localizer is None:
+        localizer, loc_note = load_query_localizer(model, cfg.localizer_weights)
+    scenes = catalogue(None if scene is not None else cfg.scene)
+    key = "box_room" if scene is not None else (key_for_path(scenes, cfg.scene) or next(iter(scenes)))
+    if scene is not None:
+        scenes = {key: SceneEntry(key, None), **scenes}
+    all_eps, ep_note = _read_episodes(cfg.episodes)
+    sim = make_sim(mesh, cfg)
+    mapper = MapPipeline(model, sim.intrinsics, MappingConfig(pose_source=cfg.map_pose))
+    session = Session(sim, mapper, SessionConfig(seed=cfg.seed))
+    session.scene_ref = "" if scene is not None else str(cfg.scene)
+    state = AppState(scene=mesh, sim=sim, session=session,
+                     episodes=episodes_for_scene(all_eps, scenes[key].path), settings=ViewSettings(depth_max_m=cfg.depth_max_m))
+    state.all_episodes = all_eps  # type: ignore[attr-defined]
     server = viser.ViserServer(host=cfg.host, port=cfg.port, label="RNR-Map viewer", verbose=cfg.verbose)
     try:
         _configure_server(server, cfg)
-        return RnrVizApp(cfg, server, state)
+        app = RnrVizApp(cfg, server, state, scenes, key, localizer, loc_note)
+        app.notes = [n for n in (model_note, loc_note, ep_note) if n]  # type: ignore[attr-defined]
+        first_episode(app, cfg)
+        if recording is not None:
+            app.replay(recording)
+        return app
     except BaseException:
         server.stop()
         raise
+
+
+def first_episode(app: RnrVizApp, cfg: AppConfig) -> None:
+    """Start the first episode: the first test episode of the scene, else a random one."""
+    st = app.state
+    split = next((e.split for e in st.episodes), "random")
+    st.split = split
+    app.select_episode(split, 0)
+    if cfg.agent != st.session.agent_name:
+        app.select_agent(cfg.agent)
+
+
+def switch_scene(app: RnrVizApp, key: str) -> None:
+    """Load scene ``key`` of the catalogue and restart on it (called on a worker thread).
+
+    Raises:
+        SceneFileError: the scene cannot be loaded (the current one keeps running).
+    """
+    entry = app.scenes[key]
+    if entry.path is None and entry.split is None:
+        raise SceneFileError(f"{key} is an in-memory scene and cannot be reloaded")
+    path = entry.resolve()
+    mesh = load_scene_file(path, app.cfg.up_axis if key.startswith("cli/") else "y")
+    sim = make_sim(mesh, app.cfg)
+    from rnr_viz.scene.renderer import Renderer
+    from rnr_viz.viewer import draw
+
+    renderer = Renderer(mesh, sim.intrinsics)
+    with app.state.lock:
+        st = app.state
+        noise = st.sim.noise
+        sim.set_noise(*noise)
+        st.playing = False
+        st.scene, st.sim = mesh, sim
+        st.session.sim = sim
+        st.session.scene_ref = str(path)
+        st.episodes = episodes_for_scene(getattr(st, "all_episodes", []), path)
+        app.scene_key, app.gt_renderer = key, renderer
+        app.plan_canvas = draw.make_plan_canvas(app)
+        app._draw_scene_mesh()
+        st.query.result = None
+    split = next((e.split for e in st.episodes), "random")
+    app.select_episode(split, 0)
+    app.look_from_above(None)
 
 
 def run(cfg: AppConfig) -> None:
     """Serve the app until Ctrl-C."""
     t0 = time.perf_counter()
     app = build_app(cfg)
+    for note in getattr(app, "notes", []):
+        print(f"rnr-viz: {note}", flush=True)
     print(f"rnr-viz: scene {app.state.scene.name!r} ({app.state.scene.num_faces} faces), "
           f"ready in {time.perf_counter() - t0:.1f} s at {app.url}", flush=True)
     try:
@@ -225,11 +241,11 @@ def run(cfg: AppConfig) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI entry point: parse options, run; a bad scene file prints an error and returns 2."""
-    cfg = tyro.cli(AppConfig, args=argv, description="RNR-Map viewer: drive an agent through a scene in the browser")
+    """CLI entry point: parse options, run; a bad scene / weights / recording file prints an error and returns 2."""
+    cfg = tyro.cli(AppConfig, args=argv, description="RNR-Map viewer: the whole RNR-Map loop live in the browser")
     try:
         run(cfg)
-    except SceneFileError as exc:
+    except (SceneFileError, FileNotFoundError, RecordingFormatError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0

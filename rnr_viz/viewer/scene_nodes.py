@@ -127,3 +127,59 @@ def draw_path(
     return server.scene.add_line_segments(
         name, path_segments(poses, floor_y + PATH_LIFT), colors=color, thickness=4.0, thickness_units="screen"
     )
+
+
+# --- issue 6: goal, floor layers, plan ---
+GOAL_COLOR: Final = (250, 200, 30)
+QUERY_COLOR: Final = (200, 80, 255)
+QUERY_FRUSTUM: Final = "/query/frustum"
+"""The last query image at its known (clicked) or predicted (localized) pose."""
+LAYER_LIFT: Final = 0.015
+"""Height of the floor layers above the floor, metres (below the paths)."""
+_RX90: Final = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+"""viser image nodes show rows along local +Y and columns along +X; this lays them on the floor, rows along +Z."""
+
+
+def floor_layer_pose(T_world_map: Pose2D, cells: int, cell_size: float, floor_y: float) -> tuple[np.ndarray, np.ndarray]:
+    """(wxyz, position) of a (cells x cells) map image laid on the floor: row -> +Z_map, col -> +X_map.
+
+    The image centre sits half a cell before the anchor cell's centre (cell (Hm//2, Wm//2) is the map origin).
+    """
+    R = T_world_map.to_matrix()[:3, :3] @ _RX90
+    half = (cells / 2.0 - 0.5 - cells // 2) * cell_size
+    cx, cz = T_world_map.apply(np.array([half, half]))
+    return matrix_to_quat_wxyz(R), np.array([cx, floor_y + LAYER_LIFT, cz])
+
+
+def draw_floor_layer(
+    server: viser.ViserServer, name: str, rgba: UInt8[np.ndarray, "h w 4"], T_world_map: Pose2D, cells: int,
+    cell_size: float, floor_y: float, visible: bool,
+) -> viser.ImageHandle:
+    """Add (or replace) a map-sized RGBA image on the floor, placed with the map frame's ``T_world_map``."""
+    wxyz, position = floor_layer_pose(T_world_map, cells, cell_size, floor_y)
+    side = cells * cell_size
+    return server.scene.add_image(name, rgba, side, side, format="png", wxyz=wxyz, position=position,
+                                  visible=visible, cast_shadow=False, receive_shadow=False)
+
+
+def draw_plan(
+    server: viser.ViserServer, nodes_xz: np.ndarray | None, edges: np.ndarray | None, node_rgb: np.ndarray | None,
+    chosen: int | None, path_xz: np.ndarray | None, floor_y: float, visible: bool,
+) -> None:
+    """Draw the agent's graph (edges, nodes coloured by score, the chosen node) and planned path (world frame)."""
+    y = floor_y + 2 * PATH_LIFT
+    if nodes_xz is not None and len(nodes_xz):
+        p = np.column_stack([nodes_xz[:, 0], np.full(len(nodes_xz), y), nodes_xz[:, 1]]).astype(np.float32)
+        colors = node_rgb if node_rgb is not None else np.tile(np.array([[200, 200, 200]], np.uint8), (len(p), 1))
+        server.scene.add_point_cloud(f"{PLAN_GRAPH}/nodes", p, colors, point_size=0.12, point_shape="circle",
+                                     visible=visible)
+        if edges is not None and len(edges):
+            server.scene.add_line_segments(f"{PLAN_GRAPH}/edges", p[edges], colors=(150, 150, 150), thickness=2.0, thickness_units="screen",
+                                           visible=visible)
+        if chosen is not None and 0 <= chosen < len(p):
+            server.scene.add_icosphere(f"{PLAN_GRAPH}/chosen", radius=0.12, color=GOAL_COLOR, position=p[chosen],
+                                       visible=visible)
+    if path_xz is not None and len(path_xz) >= 2:
+        q = np.column_stack([path_xz[:, 0], np.full(len(path_xz), y), path_xz[:, 1]]).astype(np.float32)
+        server.scene.add_line_segments(PLAN_PATH, np.stack([q[:-1], q[1:]], 1), colors=GOAL_COLOR, thickness=4.0, thickness_units="screen",
+                                       visible=visible)

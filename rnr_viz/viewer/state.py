@@ -1,7 +1,7 @@
-"""The viewer's single source of truth (style anchor A8): scene, simulator, last observation, trajectory, settings.
+"""The viewer's single source of truth (style anchor A8): scene, simulator, episode session, playback, query, settings.
 
 GUI callbacks change an :class:`AppState` while holding ``state.lock`` and then redraw from it; nothing else in the
-viewer keeps agent or episode state. Issue 6 grows this with the episode, the RNR-Map, the plan and render settings.
+viewer keeps agent or episode state. The episode itself (agent, loop, records, map) lives in ``state.session``.
 """
 
 import threading
@@ -12,7 +12,12 @@ import numpy as np
 from rnr_viz.conventions import MAX_DEPTH
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.scene.simulator import Simulator
-from rnr_viz.scene.types import Action, Observation, SceneMesh
+from rnr_viz.scene.types import SceneMesh
+from rnr_viz.tasks.episodes import Episode
+from rnr_viz.viewer.localization import LocalizationResult
+from rnr_viz.viewer.query_image import QueryImage
+from rnr_viz.viewer.records import StepRecord
+from rnr_viz.viewer.session import Session
 
 
 @dataclass(frozen=True)
@@ -23,8 +28,31 @@ class ViewSettings:
     """Draw the ceiling faces (hidden by default so the rooms are visible from above)."""
     show_gt_path: bool = True
     """Draw the ground-truth trajectory."""
+    show_odom_path: bool = True
+    """Draw the dead-reckoned odometry trajectory."""
+    show_est_path: bool = True
+    """Draw the agent's tracked trajectory (when it tracks)."""
+    show_latent_layer: bool = True
+    """Lay the latent-map PCA on the floor."""
+    show_heatmap_layer: bool = False
+    """Lay the localization heatmap on the floor."""
+    show_plan: bool = True
+    """Draw the agent's graph, chosen node and path."""
+    novel_views: bool = True
+    """Render the RNR-Map (and the ground truth) from each browser's camera."""
     depth_max_m: float = MAX_DEPTH
     """Depth shown with the last colour of the depth colour map, metres."""
+
+
+@dataclass
+class QueryState:
+    """The current query image and what is known about where it was taken."""
+
+    image: QueryImage | None = None
+    pose_world: Pose2D | None = None
+    """Known capture pose (a floor click), world frame."""
+    result: LocalizationResult | None = None
+    """The last localization of ``image`` on the map."""
 
 
 @dataclass
@@ -35,62 +63,66 @@ class AppState:
     """The scene being shown and simulated (world frame, +Y up)."""
     sim: Simulator
     """The simulator the agent lives in."""
-    obs: Observation
-    """The latest observation (after reset or the last step)."""
-    start_pose: Pose2D
-    """Pose of the last reset, world frame."""
-    gt_path: list[Pose2D] = field(default_factory=list)
-    """Ground-truth poses since the last reset (world frame), the current pose last."""
-    actions: list[Action] = field(default_factory=list)
-    """Actions taken since the last reset."""
-    num_collisions: int = 0
-    """Steps since the last reset that collided."""
+    session: Session
+    """Episode controller: agent, shared loop, RNR-Map, records."""
+    episodes: list[Episode] = field(default_factory=list)
+    """Episodes of the current scene from the episode file (may be empty: then only random episodes)."""
+    split: str = "random"
+    """Episode picker split: one of the six NRNS splits or 'random'."""
+    episode_index: int = 0
+    """Index within the split's episodes of this scene (or the random episode's seed offset)."""
+    playing: bool = False
+    """The play loop is advancing the agent."""
+    speed_sps: float = 5.0
+    """Play speed, agent steps per second."""
+    view_index: int | None = None
+    """Timeline position shown (record index); None follows the live step."""
+    query: QueryState = field(default_factory=QueryState)
     settings: ViewSettings = field(default_factory=ViewSettings)
     """Display settings."""
-    lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
-    """Guards every field; held by GUI callbacks while they step the simulator."""
+    lock: threading.RLock = field(default_factory=threading.RLock, repr=False, compare=False)
+    """Guards every field; held by GUI callbacks and the play loop while they step the simulator."""
 
-    @staticmethod
-    def create(
-        scene: SceneMesh, sim: Simulator, start_pose: Pose2D | None = None, settings: ViewSettings | None = None
-    ) -> "AppState":
-        """Reset ``sim`` (at ``start_pose``, or where the simulator chooses) and wrap it in a fresh state."""
-        obs = sim.reset(start_pose)
-        return AppState(scene=scene, sim=sim, obs=obs, start_pose=obs.gt_pose, gt_path=[obs.gt_pose],
-                        settings=settings if settings is not None else ViewSettings())
+    # ---- derived views, all under lock ----
+    @property
+    def live(self) -> StepRecord:
+        """The latest record of the running episode."""
+        rec = self.session.last
+        if rec is None:
+            raise RuntimeError("no episode started")
+        return rec
+
+    @property
+    def shown(self) -> StepRecord:
+        """The record the panels show: the timeline's, or the live one."""
+        recs = self.session.recording.records if self.session.recording is not None else []
+        if self.view_index is not None and 0 <= self.view_index < len(recs):
+            return recs[self.view_index]
+        return self.live
 
     @property
     def step(self) -> int:
-        """Number of actions taken since the last reset."""
-        return len(self.actions)
+        """Actions taken in the running episode."""
+        return self.live.step
 
     @property
     def pose(self) -> Pose2D:
         """Current ground-truth pose, world frame."""
-        return self.obs.gt_pose
+        return self.live.gt_pose
 
-    def camera_matrix(self) -> np.ndarray:
-        """4x4 ``T_world_cam`` (OpenCV camera -> world) of the agent's camera at the current pose."""
-        return self.pose.camera_matrix(self.scene.floor_y, self.sim.cfg.camera_height)
+    @property
+    def gt_path(self) -> list[Pose2D]:
+        """Ground-truth poses of the running episode, the current one last."""
+        return [r.gt_pose for r in self.session.recording.records] if self.session.recording else []
 
-    def apply(self, action: Action) -> Observation:
-        """Step the simulator with ``action`` and record the result (caller holds ``lock``)."""
-        obs = self.sim.step(action)
-        self.obs = obs
-        self.actions.append(action)
-        self.gt_path.append(obs.gt_pose)
-        self.num_collisions += int(obs.collided)
-        return obs
+    def camera_matrix(self, pose: Pose2D | None = None) -> np.ndarray:
+        """4x4 ``T_world_cam`` (OpenCV camera -> world) of the agent's camera at ``pose`` (default: current)."""
+        p = pose if pose is not None else self.pose
+        return p.camera_matrix(self.scene.floor_y, self.sim.cfg.camera_height)
 
-    def reset(self, start_pose: Pose2D | None = None) -> Observation:
-        """Reset the simulator (to ``start_pose``, default: the last start pose) and clear the history (holds ``lock``)."""
-        obs = self.sim.reset(start_pose if start_pose is not None else self.start_pose)
-        self.obs = obs
-        self.start_pose = obs.gt_pose
-        self.gt_path = [obs.gt_pose]
-        self.actions = []
-        self.num_collisions = 0
-        return obs
+    def episodes_in_split(self, split: str | None = None) -> list[Episode]:
+        s = split or self.split
+        return [e for e in self.episodes if e.split == s]
 
     def update_settings(self, **changes: object) -> ViewSettings:
         """Replace some display settings (caller holds ``lock``); unknown names raise ``TypeError``."""

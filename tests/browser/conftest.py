@@ -11,8 +11,13 @@ from pathlib import Path
 import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
+import torch
+
+from rnr_viz.model import RNRMap
 from rnr_viz.scene.boxroom import make_box_room
-from rnr_viz.viewer.app import AppConfig, RnrVizApp, build_app
+from rnr_viz.viewer.app import AppConfig, build_app
+from rnr_viz.viewer.controller import RnrVizApp
+from rnr_viz.viewer.localization import random_query_localizer
 
 from pagetools import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, HIDE_NOTIFICATIONS, START_POSE, VIEWPORT, wait_connected
 
@@ -34,9 +39,13 @@ def browser(chromium_path: Path) -> Iterator[Browser]:
 
 
 @pytest.fixture(scope="session")
-def viewer() -> Iterator[RnrVizApp]:
-    """One box-room viewer for the session (tests reset it to START_POSE)."""
-    app = build_app(AppConfig(port=0, seed=0, environment_map=False), scene=make_box_room())
+def viewer(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RnrVizApp]:
+    """One box-room viewer for the session with an untrained RNR-Map and F_loc (tests reset it to START_POSE)."""
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    model = RNRMap().eval()
+    cfg = AppConfig(port=0, seed=0, environment_map=False, episodes=tmp_path_factory.mktemp("ep") / "none.json.gz")
+    app = build_app(cfg, scene=make_box_room(), model=model, localizer=random_query_localizer(model))
     app.reset(START_POSE)
     yield app
     app.stop()
@@ -45,6 +54,9 @@ def viewer() -> Iterator[RnrVizApp]:
 @pytest.fixture()
 def page(browser: Browser, viewer: RnrVizApp, request: pytest.FixtureRequest) -> Iterator[Page]:
     """A fresh tab connected to the session viewer (agent reset to START_POSE); artifacts saved on failure."""
+    viewer.pause()
+    if viewer.state.session.agent_name != "manual":
+        viewer.select_agent("manual")
     viewer.reset(START_POSE)
     context = browser.new_context(viewport=VIEWPORT)
     pg = context.new_page()

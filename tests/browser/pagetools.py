@@ -20,7 +20,7 @@ CHROMIUM_ARGS = [
 ]
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 """Screenshots (and page HTML of failed tests) land here; the folder is gitignored."""
-VIEWPORT = {"width": 1280, "height": 800}
+VIEWPORT = {"width": 1440, "height": 900}
 START_POSE = Pose2D(2.8, 4.0, 0.0)
 """Box-room start pose of the browser tests: free floor ahead, the obstacle and two walls in view."""
 
@@ -65,3 +65,19 @@ def gui_input(page: Page, label: str) -> Locator:
     """The ``<input>`` in the GUI row whose label reads ``label`` (Mantine text inputs lack a ``for`` link)."""
     row = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$"))
     return row.locator("xpath=ancestor::div[contains(@class, 'Flex-root')][1]").locator("input:not([type='hidden'])")
+
+
+def step_field(page: Page) -> Locator:
+    """The drive panel's read-only "Step" number."""
+    return page.get_by_label("Step", exact=True)
+
+
+def choose(page: Page, label: str, option: str) -> None:
+    """Pick ``option`` in the dropdown labelled ``label``."""
+    page.get_by_role("combobox", name=label).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def show_notifications(page: Page) -> None:
+    """Undo HIDE_NOTIFICATIONS (tests that read notifications)."""
+    page.add_style_tag(content=".mantine-Notifications-root { display: block !important; }")

@@ -35,7 +35,7 @@ MIN_MESH_DIFF = 8.0
 
 def test_page_connects(page: Page, viewer: RnrVizApp) -> None:
     expect(page.get_by_role("button", name="Forward")).to_be_visible()
-    expect(page.get_by_label("Step")).to_have_value("0")
+    expect(page.get_by_label("Step", exact=True)).to_have_value("0")
     assert poll(lambda: len(viewer.server.get_clients()) >= 1, timeout_s=5.0)
 
 
@@ -58,7 +58,7 @@ def test_canvas_shows_the_scene(page: Page, viewer: RnrVizApp) -> None:
 
 
 def test_forward_button_advances_step(page: Page, viewer: RnrVizApp) -> None:
-    step_field = page.get_by_label("Step")
+    step_field = page.get_by_label("Step", exact=True)
     expect(step_field).to_have_value("0")
     page.get_by_role("button", name="Forward").click()
     expect(step_field).to_have_value("1", timeout=10_000)

@@ -1,7 +1,7 @@
-"""Drive panel: move the agent by hand and watch its RGB-D observation (the simulator's MOVE_FORWARD / TURN_* actions).
+"""Drive panel: move the agent by hand (the simulator's MOVE_FORWARD / TURN_* actions) and read its step and pose.
 
-The panel owns its GUI handles; the app reads and writes them only through :class:`DrivePanel`'s methods. Buttons and
-hotkeys call the injected ``on_action`` / ``on_reset`` callbacks, which step the simulator under ``state.lock``.
+The buttons drive the ``manual`` agent through the shared loop (the app switches to it when another agent runs).
+The panel owns its handles; the app reads and writes them only through :class:`DrivePanel`'s methods.
 """
 
 from collections.abc import Callable
@@ -9,26 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import viser
-from jaxtyping import UInt8
 
-from rnr_viz.scene.types import Action, Observation
-from rnr_viz.viewer.colormaps import colorize_depth
-from rnr_viz.viewer.state import AppState
+from rnr_viz.scene.types import Action
+from rnr_viz.viewer.records import StepRecord
 
 HOTKEYS: dict[Action, str] = {Action.MOVE_FORWARD: "I", Action.TURN_LEFT: "J", Action.TURN_RIGHT: "L"}
 """Drive hotkeys (W/A/S/D and the arrows already move viser's camera)."""
 RESET_HOTKEY = "R"
 """Reset hotkey (with Shift, so it is not hit by accident)."""
-DISPLAY_SIZE = 256
-"""Observations are shown at least this many pixels wide (nearest-neighbour upscaling by an integer factor)."""
-OBS_PANEL_WIDTH = 290
-"""Width of the observation side panel, CSS pixels."""
-
-
-def _upscale(image: UInt8[np.ndarray, "H W 3"]) -> UInt8[np.ndarray, "h w 3"]:
-    """Nearest-neighbour upscale by the smallest integer factor reaching DISPLAY_SIZE (crisp pixels in the page)."""
-    k = max(1, -(-DISPLAY_SIZE // image.shape[1]))
-    return np.repeat(np.repeat(image, k, axis=0), k, axis=1) if k > 1 else image
 
 
 @dataclass
@@ -38,14 +26,10 @@ class DrivePanel:
     forward: viser.GuiButtonHandle
     turn_left: viser.GuiButtonHandle
     turn_right: viser.GuiButtonHandle
-    reset: viser.GuiButtonHandle
+    stop: viser.GuiButtonHandle
     step_number: viser.GuiNumberHandle
     collided: viser.GuiCheckboxHandle
     pose_text: viser.GuiTextHandle
-    rgb: viser.GuiImageHandle
-    depth: viser.GuiImageHandle
-    observation: viser.PanelHandle
-    """The side panel holding the two images."""
 
     @property
     def step(self) -> int:
@@ -55,66 +39,44 @@ class DrivePanel:
     @property
     def buttons(self) -> dict[Action, viser.GuiButtonHandle]:
         """The action buttons by action."""
-        return {Action.MOVE_FORWARD: self.forward, Action.TURN_LEFT: self.turn_left, Action.TURN_RIGHT: self.turn_right}
+        return {Action.MOVE_FORWARD: self.forward, Action.TURN_LEFT: self.turn_left,
+                Action.TURN_RIGHT: self.turn_right, Action.STOP: self.stop}
 
-    def show(self, obs: Observation, step: int, depth_max_m: float) -> None:
-        """Show an observation and the step count (call inside ``server.atomic()``)."""
-        self.rgb.image = _upscale(obs.rgb)
-        self.depth.image = _upscale(colorize_depth(obs.depth, depth_max_m))
-        self.step_number.value = step
-        self.collided.value = bool(obs.collided)
-        p = obs.gt_pose
+    def show(self, rec: StepRecord) -> None:
+        """Show a record's step, collision flag and ground-truth pose (call inside ``server.atomic()``)."""
+        self.step_number.value = rec.step
+        self.collided.value = bool(rec.collided)
+        p = rec.gt_pose
         self.pose_text.value = f"x {p.x:.2f}, z {p.z:.2f} m, yaw {np.degrees(p.yaw):+.0f}°"
 
 
-def _add_hotkeys(server: viser.ViserServer, on_action: Callable[[Action], None], on_reset: Callable[[], None]) -> None:
-    """Register the drive commands (command palette + hotkeys)."""
-    for action, key in HOTKEYS.items():
-        label = action.name.replace("_", " ").capitalize()
-        command = server.gui.add_command(label, description="Drive the agent", hotkey=key)  # type: ignore[arg-type]
-        command.on_trigger(lambda _, a=action: on_action(a))
-    command = server.gui.add_command("Reset agent", hotkey=RESET_HOTKEY, modifier="shift")
-    command.on_trigger(lambda _: on_reset())
-
-
 def build_drive_panel(
-    server: viser.ViserServer,
-    state: AppState,
-    on_action: Callable[[Action], None],
-    on_reset: Callable[[], None],
+    server: viser.ViserServer, on_action: Callable[[Action], None], on_reset: Callable[[], None]
 ) -> DrivePanel:
-    """Add the drive controls and observation images to the current GUI container.
+    """Add the drive controls to the current GUI container.
 
     Args:
         server: the viser server.
-        state: the app state (read for the initial observation).
-        on_action: called with the action of a pressed button (in viser's callback thread).
-        on_reset: called when "Reset" is pressed.
+        on_action: called with the action of a pressed button or hotkey (in viser's callback thread).
+        on_reset: called by the Shift+R hotkey (restart the episode).
     """
     gui = server.gui
     gui.add_markdown(f"Keys: **{HOTKEYS[Action.MOVE_FORWARD]}** forward, **{HOTKEYS[Action.TURN_LEFT]}** / "
-                     f"**{HOTKEYS[Action.TURN_RIGHT]}** turn, **Shift+{RESET_HOTKEY}** reset")
+                     f"**{HOTKEYS[Action.TURN_RIGHT]}** turn, **Shift+{RESET_HOTKEY}** restart")
     forward = gui.add_button("Forward", icon=viser.Icon.ARROW_UP, hint="MOVE_FORWARD 0.25 m")
     turn_left = gui.add_button("Turn left", icon=viser.Icon.ROTATE_2, hint="TURN_LEFT 10 deg")
     turn_right = gui.add_button("Turn right", icon=viser.Icon.ROTATE_CLOCKWISE_2, hint="TURN_RIGHT 10 deg")
-    reset = gui.add_button("Reset", icon=viser.Icon.REFRESH, color="gray", hint="Back to the start pose")
+    stop = gui.add_button("Stop here", icon=viser.Icon.PLAYER_STOP, color="gray", hint="STOP: end the episode")
     step_number = gui.add_number("Step", 0, disabled=True)
     collided = gui.add_checkbox("Collided", False, disabled=True, hint="The last step hit an obstacle")
     pose_text = gui.add_text("Pose", "", disabled=True, hint="Ground-truth pose in the world frame (+Y up)")
-    with state.lock:
-        obs, step, depth_max = state.obs, state.step, state.settings.depth_max_m
-    observation = gui.add_panel()
-    with observation.add_tab("Observation", viser.Icon.CAMERA):
-        rgb = gui.add_image(_upscale(obs.rgb), label="RGB", format="png")
-        depth = gui.add_image(_upscale(colorize_depth(obs.depth, depth_max)), label=f"Depth (0-{depth_max:g} m)",
-                              format="png")
-    observation.dock_left()
-    observation.set_width(OBS_PANEL_WIDTH)
-    panel = DrivePanel(forward, turn_left, turn_right, reset, step_number, collided, pose_text, rgb, depth,
-                       observation)
+    panel = DrivePanel(forward, turn_left, turn_right, stop, step_number, collided, pose_text)
     for action, button in panel.buttons.items():
         button.on_click(lambda _, a=action: on_action(a))
-    reset.on_click(lambda _: on_reset())
-    _add_hotkeys(server, on_action, on_reset)
-    panel.show(obs, step, depth_max)
+    for action, key in HOTKEYS.items():
+        label = action.name.replace("_", " ").capitalize()
+        command = gui.add_command(label, description="Drive the agent", hotkey=key)  # type: ignore[arg-type]
+        command.on_trigger(lambda _, a=action: on_action(a))
+    command = gui.add_command("Restart episode", hotkey=RESET_HOTKEY, modifier="shift")
+    command.on_trigger(lambda _: on_reset())
     return panel

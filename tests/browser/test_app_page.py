@@ -1,0 +1,125 @@
+"""Browser tests of the issue-6 controls: Step / Play with an agent, query upload, timeline, bad upload, camera
+convention, novel views, several browsers. Screenshots are written to tests/artifacts/."""
+
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+from playwright.sync_api import Browser, Page, expect
+
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.viewer.camera import viser_to_T_world_cam
+from rnr_viz.viewer.controller import RnrVizApp
+from rnr_viz.viewer.query_image import encode_png
+
+from pagetools import ARTIFACTS, START_POSE, VIEWPORT, choose, poll, show_notifications, step_field, wait_connected
+
+pytestmark = pytest.mark.browser
+
+
+def _rgbd_png(viewer: RnrVizApp, path) -> None:
+    rgb, depth = viewer.state.sim.observe(START_POSE)
+    alpha = np.clip(depth / 10.0 * 255, 1, 255).astype(np.uint8)
+    path.write_bytes(encode_png(np.concatenate([rgb, alpha[..., None]], -1)))
+
+
+def test_step_and_play_advance_the_counter(page: Page, viewer: RnrVizApp) -> None:
+    choose(page, "Agent", "oracle")
+    assert poll(lambda: viewer.state.session.agent_name == "oracle")
+    page.get_by_role("button", name="Step", exact=True).click()
+    expect(step_field(page)).to_have_value("1", timeout=10_000)
+    viewer.set_speed(3.0)  # slow enough that the short box-room episode is still running when Pause is clicked
+    page.get_by_role("button", name="Play", exact=True).click()
+    assert poll(lambda: viewer.state.step >= 3, timeout_s=20.0)
+    page.get_by_role("button", name="Pause", exact=True).click()
+    assert poll(lambda: not viewer.state.playing)
+    n = viewer.state.step
+    expect(step_field(page)).to_have_value(str(n), timeout=10_000)
+    page.wait_for_timeout(400)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / "app_after_play.png"))
+
+
+def test_query_upload_updates_heatmap(page: Page, viewer: RnrVizApp, tmp_path) -> None:
+    for _ in range(3):
+        viewer.act(__import__("rnr_viz.scene.types", fromlist=["Action"]).Action.TURN_LEFT)
+    before = viewer.images.query_heatmap.image.copy()
+    png = tmp_path / "query.png"
+    _rgbd_png(viewer, png)
+    page.get_by_role("tab", name="Inspect").click()
+    page.locator("input[type=file][accept='image/*']").set_input_files(str(png))
+    assert poll(lambda: viewer.state.query.result is not None, timeout_s=15.0)
+    assert not np.array_equal(viewer.images.query_heatmap.image, before)
+    page.get_by_role("tab", name="Query").click()
+    page.wait_for_timeout(500)
+    page.screenshot(path=str(ARTIFACTS / "app_query.png"))
+
+
+def test_timeline_shows_an_earlier_step(page: Page, viewer: RnrVizApp) -> None:
+    for _ in range(3):
+        page.get_by_role("button", name="Forward").click()
+    expect(step_field(page)).to_have_value("3", timeout=10_000)
+    panel_img = page.locator("img").first
+    page.wait_for_timeout(300)
+    live = np.asarray(Image.open(io.BytesIO(panel_img.screenshot())).convert("RGB")).astype(np.float32)
+    page.get_by_role("tab", name="Inspect").click()
+    slider = page.get_by_role("slider").first
+    slider.focus()
+    slider.press("ArrowLeft")
+    slider.press("ArrowLeft")
+    page.get_by_role("tab", name="Episode").click()
+    expect(step_field(page)).to_have_value("1", timeout=10_000)
+    page.wait_for_timeout(300)
+    past = np.asarray(Image.open(io.BytesIO(panel_img.screenshot())).convert("RGB")).astype(np.float32)
+    assert past.shape == live.shape and np.abs(past - live).mean() > 1.0, "the observation image did not change"
+
+
+def test_bad_upload_shows_error_and_server_still_answers(page: Page, viewer: RnrVizApp, tmp_path) -> None:
+    show_notifications(page)
+    bad = tmp_path / "not_an_image.png"
+    bad.write_bytes(b"this is not a PNG")
+    page.get_by_role("tab", name="Inspect").click()
+    page.locator("input[type=file][accept='image/*']").set_input_files(str(bad))
+    expect(page.get_by_text("Query image rejected")).to_be_visible(timeout=10_000)
+    page.get_by_role("tab", name="Episode").click()
+    page.get_by_role("button", name="Forward").click()
+    expect(step_field(page)).to_have_value("1", timeout=10_000)
+
+
+def test_browser_camera_is_opencv_world_from_camera(page: Page, viewer: RnrVizApp) -> None:
+    """viser reports camera poses as T_world_cam with the OpenCV axes: a level camera looking along -Z has the
+    rotation of our agent camera at yaw 0, and +Z_cam points at look_at for an oblique one."""
+    assert poll(lambda: len(viewer._clients) >= 1, timeout_s=10.0)
+    client = next(iter(viewer.server.get_clients().values()))
+
+    def camera_matrix() -> np.ndarray:
+        return viser_to_T_world_cam(client.camera.wxyz, client.camera.position)
+
+    client.camera.position, client.camera.look_at = np.array([3.0, 1.0, 6.0]), np.array([3.0, 1.0, 2.0])
+    R_agent = Pose2D(3.0, 6.0, 0.0).camera_matrix(0.0, 1.0)[:3, :3]
+    assert poll(lambda: np.allclose(camera_matrix()[:3, :3], R_agent, atol=1e-3), timeout_s=10.0), camera_matrix()
+    position, target = np.array([3.0, 4.0, 6.0]), np.array([2.0, 0.0, 2.0])
+    client.camera.position, client.camera.look_at = position, target
+    forward = (target - position) / np.linalg.norm(target - position)
+    assert poll(lambda: np.allclose(camera_matrix()[:3, 2], forward, atol=1e-2), timeout_s=10.0), camera_matrix()
+    assert camera_matrix()[1, 1] < 0  # +Y_cam (image down) has a downward world component
+    worker = viewer._clients[client.client_id]
+    assert poll(lambda: 128 in worker.renders, timeout_s=20.0)  # full-resolution novel view once the camera rests
+    assert viewer._client_images[client.client_id].image.std() > 0
+
+
+def test_two_browsers_and_one_leaving_mid_episode(browser: Browser, page: Page, viewer: RnrVizApp) -> None:
+    ctx = browser.new_context(viewport=VIEWPORT)
+    other = ctx.new_page()
+    wait_connected(other, viewer.url)
+    assert poll(lambda: len(viewer.server.get_clients()) >= 2)
+    viewer.select_agent("oracle")
+    viewer.set_speed(20.0)
+    viewer.play()
+    assert poll(lambda: viewer.state.step >= 2 or viewer.state.session.done, timeout_s=15.0)
+    ctx.close()  # leaves mid-episode
+    n = viewer.state.step
+    assert poll(lambda: viewer.state.step > n or viewer.state.session.done, timeout_s=15.0)
+    viewer.pause()
+    expect(step_field(page)).to_have_value(str(viewer.state.step), timeout=10_000)
