@@ -6,7 +6,6 @@ the module or its weights are missing it returns None and a message the app show
 keeps working without localization.
 """
 
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,14 +15,15 @@ import torch
 from jaxtyping import Float
 
 from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import MapState, RNRMap
 
 
 def default_localizer_path() -> Path:
-    """Where trained F_loc weights are expected (``rnr_viz/weights/localizer.pt``)."""
-    return Path(__file__).resolve().parents[1] / "weights" / "localizer.pt"
+    """Where trained F_loc weights are expected: the ``loc`` variant (queries seen in the map) shipped with the package."""
+    from rnr_viz.model.localizer import default_localizer_path as lib_path
+
+    return lib_path("loc")
 
 
 @dataclass(frozen=True)
@@ -35,61 +35,44 @@ class LocalizationResult:
     cell: tuple[int, int]
     """(row, col) of the heatmap's argmax."""
     pose_map: Pose2D
-    """Predicted camera pose in the map frame (argmax cell centre, heading bin centre)."""
+    """Predicted camera pose in the map frame (argmax cell centre, heading head's bin centre)."""
     seconds: float
 
 
 class QueryLocalizer:
-    """F_loc on the viewer's map for one RGB-D query (see module docstring)."""
+    """F_loc on the viewer's map for one RGB-D query: a thin wrapper of :func:`rnr_viz.model.localizer.localize`."""
 
     def __init__(self, model: RNRMap, localizer: torch.nn.Module) -> None:
         self.model = model.eval()
         self.localizer = localizer.eval()
 
     def localize(self, state: MapState, rgb: np.ndarray, depth: np.ndarray, K: Intrinsics) -> LocalizationResult:
-        """Localize an RGB (uint8 H W 3) + z-depth (metres) query on ``state``.
+        """Localize an RGB (uint8 H W 3) + z-depth (metres) query on ``state`` (``K`` must be the query's camera).
 
         Raises:
             ValueError: when the map has no observed cell.
         """
-        from rnr_viz.model.query import embed_query
+        from rnr_viz.model.localizer import localize
 
         if not bool((state.counts > 0).any()):
             raise ValueError("the map is empty: take a few steps before localizing")
         t0 = time.perf_counter()
-        m = self.model.cfg.map
-        rgb_t = torch.from_numpy(np.array(rgb, dtype=np.uint8)).permute(2, 0, 1).float().div(255.0)[None]
-        depth_t = torch.from_numpy(np.array(depth, dtype=np.float32))[None]
-        with torch.no_grad():
-            feat = self.model.encode(rgb_t, depth_t)
-            q_lat, q_cnt = embed_query(feat, depth_t, K, self.localizer.cfg.query_cells, m.cell_size, m.max_depth)
-            out = self.localizer(state.latents[None], state.counts[None], q_lat, q_cnt)
-        heat = out.log_heatmap[0].exp().nan_to_num(0.0).numpy()
-        r, c = np.unravel_index(int(np.argmax(heat)), heat.shape)
-        bins = out.heading_logits.shape[1]
-        yaw = 2.0 * math.pi * int(out.heading_logits[0].argmax()) / bins
-        x, z = cell_to_map_xz(np.array([r, c]), cells=m.cells, cell_size=m.cell_size)
-        return LocalizationResult(heat.astype(np.float32), (int(r), int(c)), Pose2D(float(x), float(z), yaw),
-                                  time.perf_counter() - t0)
+        rgb_t = torch.from_numpy(np.array(rgb, dtype=np.uint8)).permute(2, 0, 1).float().div(255.0)
+        depth_t = torch.from_numpy(np.array(depth, dtype=np.float32))
+        res = localize(self.localizer, self.model, state.latents, state.counts, rgb_t, depth_t)
+        heat = np.nan_to_num(res.heatmap, nan=0.0).astype(np.float32)
+        return LocalizationResult(heat, res.cell, Pose2D(res.xz[0], res.xz[1], res.yaw), time.perf_counter() - t0)
 
 
 def load_query_localizer(model: RNRMap, path: Path | None = None) -> tuple[QueryLocalizer | None, str]:
-    """The localizer with trained weights, or (None, why not).
+    """The localizer with trained weights, or (None, why not) for a clear notification."""
+    from rnr_viz.model.localizer import load_localizer
 
-    The weights are read with ``rnr_viz.model.localizer.load_checkpoint(path)`` (returning a ``Localizer``).
-    """
     path = Path(path) if path is not None else default_localizer_path()
-    try:
-        from rnr_viz.model import localizer as loc_mod
-    except ImportError as e:
-        return None, f"localizer not available (rnr_viz.model.localizer: {e})"
     if not path.is_file():
         return None, f"localizer weights not found at {path}"
-    load = getattr(loc_mod, "load_checkpoint", None)
-    if load is None:
-        return None, "rnr_viz.model.localizer has no load_checkpoint(path) yet"
     try:
-        return QueryLocalizer(model, load(path)), f"localizer loaded from {path}"
+        return QueryLocalizer(model, load_localizer(path)), f"localizer loaded from {path}"
     except (OSError, ValueError, RuntimeError, KeyError) as e:
         return None, f"localizer weights at {path} could not be loaded: {e}"
 
