@@ -5,7 +5,7 @@ from the embedded frames is rendered at (a) the embedded poses and (b) novel pos
 embedded. Metrics: RGB PSNR (dB, per image, averaged) and depth mean absolute error over valid ground-truth pixels (m).
 Baselines in the same run: the mean image (mean RGB and mean depth of the embedded frames) and, for novel views, the
 nearest embedded frame reprojected with its depth into the novel pose (z-buffered forward warp, holes inpainted with
-OpenCV's Telea method, so the baseline is not penalised for holes it could trivially fill).
+OpenCV's Telea method; each point splatted on 2x2 pixels, so the baseline is not penalised for holes it could trivially fill).
 
 ``python -m rnr_viz.bench reconstruction [--sequences 100] [--weights PATH] [--novel-per-seq 4]``
 """
@@ -56,16 +56,29 @@ def reproject(rgb: np.ndarray, depth: np.ndarray, T_map_src: np.ndarray, T_map_d
     front = p[:, 2] > 0.05
     p, cols = p[front], cols[front]
     uv, z = project(K, p)
-    u, v = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
-    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
-    u, v, z, cols = u[inside], v[inside], z[inside], cols[inside]
-    order = np.argsort(-z)  # far first, so nearer points overwrite
     out_rgb = np.zeros((H, W, 3), np.float32)
     out_d = np.zeros((H, W), np.float32)
     hit = np.zeros((H, W), bool)
-    out_rgb[v[order], u[order]] = cols[order]
-    out_d[v[order], u[order]] = z[order]
-    hit[v[order], u[order]] = True
+
+    def splat(u: np.ndarray, v: np.ndarray, z: np.ndarray, c: np.ndarray, keep: np.ndarray | None = None) -> None:
+        ok = (u >= 0) & (u < W) & (v >= 0) & (v < H) if keep is None else keep
+        u, v, z, c = u[ok], v[ok], z[ok], c[ok]
+        order = np.argsort(-z)  # far first, so nearer points overwrite
+        out_rgb[v[order], u[order]] = c[order]
+        out_d[v[order], u[order]] = z[order]
+        hit[v[order], u[order]] = True
+
+    # 1) each point on the 2x2 pixels around it (nearest wins): forward motion's magnification leaves no holes that
+    #    far surfaces could show through; 2) where a point falls exactly in a pixel at (about) that front depth, its
+    #    own colour and depth replace the splat, so the warp stays exact away from depth edges
+    u0, v0 = np.floor(uv[:, 0] - 0.5).astype(int), np.floor(uv[:, 1] - 0.5).astype(int)
+    splat(np.concatenate([u0, u0 + 1, u0, u0 + 1]), np.concatenate([v0, v0, v0 + 1, v0 + 1]), np.tile(z, 4),
+          np.tile(cols, (4, 1)))
+    ue, ve = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
+    inside = (ue >= 0) & (ue < W) & (ve >= 0) & (ve < H)
+    front = np.zeros_like(inside)
+    front[inside] = z[inside] <= out_d[ve[inside], ue[inside]] * 1.1 + 1e-6
+    splat(ue, ve, z, cols, front)
     holes = (~hit).astype(np.uint8)
     rgb8 = cv2.inpaint((out_rgb * 255).astype(np.uint8), holes, 3, cv2.INPAINT_TELEA)
     d_in = cv2.inpaint(out_d, holes, 3, cv2.INPAINT_TELEA) if holes.any() else out_d
