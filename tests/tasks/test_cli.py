@@ -40,7 +40,7 @@ def test_make_episodes_then_eval(tmp_path: Path, capsys) -> None:
 
 
 def test_eval_errors(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="unknown agent 'rnr'"):
+    with pytest.raises(ValueError, match="unknown agent 'nope'"):
         rnr_eval.main(rnr_eval.EvalConfig(agent="nope", episodes=tmp_path / "x.json.gz"))
     with pytest.raises(FileNotFoundError, match="not found"):
         rnr_eval.resolve_scene(str(tmp_path / "missing.glb"))
