@@ -8,7 +8,7 @@ the z-depth; a per-pixel colour head ``Linear(F+dir -> 64) ReLU Linear(64 -> 3) 
 composited over a grey background. Samples whose nearest cell is unobserved (count 0) or outside the map have
 density 0 and are never evaluated, so unobserved space renders empty (grey, opacity 0, depth 0).
 
-Speed choices (measured, see MODEL_CARD.md): few samples (24 stratified over [0.1, 8] m), a narrow MLP, all samples
+Speed choices (measured, see MODEL_CARD.md): few samples (32 stratified over [0.1, 8] m), a narrow MLP, all samples
 of all rays in one batch per marching group, rays that saturated (transmittance < 1e-3) dropped from later groups,
 the affine style computed per sample from the interpolated latent (identical to interpolating per-cell styles
 because A is linear, and cheaper than gathering 4 styles per sample).
