@@ -1,7 +1,7 @@
 """Benchmark of the RNR-Map decoder F_dec: full 128x128 and 64x64 renders, 200 rays forward + backward (tracking).
 
 ``python -m rnr_viz.bench render_speed [--threads 2] [--repeats 20]``. The map is built from one 10-frame sequence of
-a synthetic box room; compared with the authors' code on this CPU (27.6 s, 4.0 s, 94 ms fwd / 286 ms fwd+bwd).
+a test-split apartment trajectory (``--source boxroom``: a synthetic box room); compared with the authors' code on this CPU (27.6 s, 4.0 s, 94 ms fwd / 286 ms fwd+bwd).
 """
 
 import argparse
@@ -20,15 +20,31 @@ AUTHORS_MS = {"full 128x128 render": 27600.0, "64x64 render": 4000.0, "200 rays 
               "full 128x128 render, every cell observed (bound)": 27600.0}
 
 
+def _sequence(source: str):
+    """One 10-frame sequence: a test-split apartment trajectory (cached) or a synthetic box room."""
+    rng = np.random.default_rng(0)
+    if source == "scenes":
+        from rnr_viz.scene.splits import split_seeds
+        from rnr_viz.training.data import DEFAULT_ROOT, TrajectoryBatchSource, TrajectoryConfig, cache_split
+
+        folders = [DEFAULT_ROOT / "test" / f"apt_{s}" for s in split_seeds("test")[:3]]
+        if not all((f / "meta.json").exists() for f in folders):
+            cache_split("test", TrajectoryConfig(trajectories=10), DEFAULT_ROOT, limit=3)
+        return TrajectoryBatchSource(folders, 10, 24).sample(1, rng), "test-split apartment trajectory (10 frames)"
+    return SyntheticBatchSource((128, 128), frames=10).sample(1, rng), "synthetic box room (10 frames)"
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench render_speed")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--source", choices=["scenes", "boxroom"], default="scenes",
+                    help="map built from a test-split apartment trajectory (default) or a synthetic box room")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     model, weights = load_model()
     K = Intrinsics.from_hfov(128, 128)
-    b = SyntheticBatchSource((128, 128), frames=10).sample(1, np.random.default_rng(0))
+    b, source = _sequence(args.source)
     with torch.no_grad():
         lat, cnt = model.build_maps(b.rgb, b.depth, b.pose, K)
     lat, cnt = lat[0], cnt[0]
@@ -72,7 +88,8 @@ def main(argv: list[str] | None = None) -> dict:
         rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"], "hz": 1e3 / t["median_ms"],
                      "authors_ms": AUTHORS_MS[name], "speedup_vs_authors": AUTHORS_MS[name] / t["median_ms"]})
     table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "authors_ms", "speedup_vs_authors"])
-    cfg = {"threads": args.threads, "repeats": args.repeats, "weights": weights, "model": model.cfg.to_dict(),
+    table += f"\nmap: {source}, {int((cnt > 0).sum())} observed cells; weights: {weights}; {args.threads} threads"
+    cfg = {"threads": args.threads, "repeats": args.repeats, "map_source": source, "weights": weights, "model": model.cfg.to_dict(),
            "observed_cells": int((cnt > 0).sum()), "mean_opacity_full_render": float(op.mean())}
     save_results("render_speed", cfg, rows, table)
     return {"rows": rows}
