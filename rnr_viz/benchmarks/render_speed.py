@@ -15,7 +15,7 @@ from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import pose2d_to_cam_torch
 from rnr_viz.training.common import SyntheticBatchSource
 
-AUTHORS_MS = {"full 128x128 render": 27600.0, "64x64 render": 4000.0, "200 rays forward": 94.0,
+AUTHORS_MS = {"full 128x128 render": 27600.0, "full 128x128 render, bf16 MLP": 27600.0, "64x64 render": 4000.0, "200 rays forward": 94.0,
               "200 rays forward + backward (pose)": 286.0,
               "full 128x128 render, every cell observed (bound)": 27600.0}
 
@@ -57,6 +57,10 @@ def main(argv: list[str] | None = None) -> dict:
         with torch.no_grad():
             r.render_image(lat, cnt, T, K)
 
+    def full_bf16() -> None:
+        with torch.no_grad():
+            r.render_image(lat, cnt, T, K, bf16=True)
+
     def half() -> None:
         with torch.no_grad():
             r.render_image(lat, cnt, T, K.scaled(64, 64))
@@ -81,7 +85,7 @@ def main(argv: list[str] | None = None) -> dict:
     with torch.no_grad():
         _, _, op = r.render_image(lat, cnt, T, K)
     rows = []
-    for name, fn in (("full 128x128 render", full), ("64x64 render", half), ("200 rays forward", rays_fwd),
+    for name, fn in (("full 128x128 render", full), ("full 128x128 render, bf16 MLP", full_bf16), ("64x64 render", half), ("200 rays forward", rays_fwd),
                      ("200 rays forward + backward (pose)", rays_fb),
                      ("full 128x128 render, every cell observed (bound)", full_all)):
         t = time_median(fn, repeats=args.repeats if fn is not full_all else max(5, args.repeats // 4), warmup=2)

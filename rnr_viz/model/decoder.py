@@ -121,8 +121,10 @@ class LatentRenderer(nn.Module):
         table = latent_map.permute(1, 2, 0).reshape(Hm * Wm, D)
         return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size)
 
-    def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"]) -> tuple[torch.Tensor, torch.Tensor]:
-        """Density (M,) per metre and feature (M, F) at map-frame points in observed cells."""
+    def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Density (M,) per metre and feature (M, F) at map-frame points in observed cells.
+
+        ``bf16`` runs the MLP under CPU bfloat16 autocast (AMX; inference only), outputs back in float32."""
         x, y, z = p.unbind(1)
         q = bilinear_lookup(pm.table, pm.cells, pm.cell_size, x, z)
         cf, rf = x / pm.cell_size, z / pm.cell_size
@@ -130,7 +132,9 @@ class LatentRenderer(nn.Module):
         lz = 2.0 * (rf - torch.floor(rf + 0.5).detach())
         hy = y * (2.0 / self.cfg.height_scale) - 1.0
         enc = positional_encoding(torch.stack([lx, lz, hy], 1), self.cfg.pos_freqs)
-        h = self.out(self.mlp(enc, q))
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            h = self.out(self.mlp(enc, q))
+        h = h.float()
         sigma = F.softplus(h[:, 0] + self.cfg.density_bias)
         return sigma, h[:, 1:]
 
@@ -151,6 +155,7 @@ class LatentRenderer(nn.Module):
         dirs: Float[torch.Tensor, "N 3"],
         generator: torch.Generator | None = None,
         group_size: int | None = None,
+        bf16: bool = False,
     ) -> RenderOutput:
         """Volume-render rays against a prepared map (see :meth:`render_rays`)."""
         cfg = self.cfg
@@ -178,7 +183,7 @@ class LatentRenderer(nn.Module):
             ri, gi = obs.nonzero(as_tuple=True)
             if ri.numel() == 0:
                 continue
-            sigma, feat = self.field(pm, pts[ri, gi])
+            sigma, feat = self.field(pm, pts[ri, gi], bf16)
             Na, Gc = tg.shape
             tau = tg.new_zeros(Na, Gc).index_put((ri, gi), sigma * sub(delta)[ri])
             fd = tg.new_zeros(Na, Gc, cfg.feature_dim).index_put((ri, gi), feat)
@@ -235,11 +240,13 @@ class LatentRenderer(nn.Module):
         T_map_cam: Float[torch.Tensor, "4 4"],
         K: Intrinsics,
         chunk: int = 1024,
+        bf16: bool = False,
     ) -> tuple[Float[torch.Tensor, "H W 3"], Float[torch.Tensor, "H W"], Float[torch.Tensor, "H W"]]:
-        """Render a whole image: ``(rgb (H,W,3), z-depth (H,W), opacity (H,W))`` (wrap in no_grad for speed)."""
+        """Render a whole image: ``(rgb (H,W,3), z-depth (H,W), opacity (H,W))`` (wrap in no_grad for speed;
+        ``bf16``: the field MLP in bfloat16, for display)."""
         pm = self.prepare(latent_map, count)
         o, d = camera_rays_map(T_map_cam, K)
-        outs = [self.render_prepared(pm, o[i : i + chunk], d[i : i + chunk]) for i in range(0, o.shape[0], chunk)]
+        outs = [self.render_prepared(pm, o[i : i + chunk], d[i : i + chunk], bf16=bf16) for i in range(0, o.shape[0], chunk)]
         H, W = K.hw
         rgb = torch.cat([r.rgb for r in outs]).view(H, W, 3)
         return rgb, torch.cat([r.depth for r in outs]).view(H, W), torch.cat([r.opacity for r in outs]).view(H, W)
