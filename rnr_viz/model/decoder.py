@@ -134,7 +134,7 @@ class LatentRenderer(nn.Module):
         enc = positional_encoding(torch.stack([lx, lz, hy], 1), self.cfg.pos_freqs)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             h = self.out(self.mlp(enc, q))
-        h = h.float()
+        h = h.to(enc.dtype)
         sigma = F.softplus(h[:, 0] + self.cfg.density_bias)
         return sigma, h[:, 1:]
 
