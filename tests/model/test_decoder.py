@@ -96,3 +96,15 @@ def test_pose_gradient_finite_nonzero_and_matches_finite_difference():
     with torch.no_grad():
         fd = (loss(pose + e) - loss(pose - e)) / (2 * eps)
     assert abs(float(fd) - float(grad[2])) <= 0.05 * abs(float(fd)) + 1e-3
+
+
+def test_bf16_display_render_is_close_to_float32():
+    r = _renderer()
+    lat, cnt = _room_map()
+    K = Intrinsics.from_hfov(16, 16)
+    T = pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5]))
+    with torch.no_grad():
+        rgb32, d32, _ = r.render_image(lat, cnt, T, K)
+        rgb16, d16, _ = r.render_image(lat, cnt, T, K, bf16=True)
+    assert rgb16.dtype == torch.float32
+    assert (rgb32 - rgb16).abs().max() < 0.05 and (d32 - d16).abs().mean() < 0.05
