@@ -19,7 +19,7 @@ import torch
 from jaxtyping import Float, UInt8
 
 from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
+from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.latent_map import LatentMap
 from rnr_viz.model.rnr_map import MapState, RNRMap
 
@@ -137,9 +137,7 @@ class MapPipeline:
         s = state if state is not None else self.state
         pose_t = torch.tensor(pose_map.as_array(), dtype=torch.float32)
         with torch.no_grad():  # inference is thread-safe; the render worker runs beside the loop
-            # display only: the field MLP in bfloat16 (AMX), measured by `python -m rnr_viz.bench render_speed`
-            rgb, depth, _ = self.model.renderer.render_image(s.latents, s.counts, pose2d_to_cam_torch(pose_t), K,
-                                                             bf16=True)
+            rgb, depth, _ = self.model.render(s, pose_t, K)  # float32: bf16 measured no faster (render_speed)
         return (rgb.clamp(0, 1) * 255.0 + 0.5).to(torch.uint8).numpy(), depth.numpy().astype(np.float32)
 
     def render_camera(
