@@ -19,7 +19,6 @@
 Loss (paper eq. loc): ``KL(E_gt || E) + CE(heading bin)``; see :func:`localization_loss`.
 """
 
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ import torch.nn.functional as F
 from jaxtyping import Float
 from torch import nn
 
+from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
 from rnr_viz.model.query import QUERY_CELLS, rotate_all
 
 if TYPE_CHECKING:
@@ -325,32 +325,13 @@ def default_localizer_path(variant: str = "loc") -> Path:
 
 def save_localizer(loc: Localizer, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
     """Write ``{format, config, state_dict, meta}`` to ``path`` (atomic)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": LOCALIZER_FORMAT, "config": loc.cfg.to_dict(), "state_dict": loc.state_dict(),
-                "meta": json.loads(json.dumps(meta or {}, default=str))}, tmp)
-    tmp.replace(path)
-    return path
+    return save_module(loc, loc.cfg.to_dict(), LOCALIZER_FORMAT, path, meta)
 
 
 def load_localizer(path: str | Path) -> Localizer:
     """Rebuild F_loc from a checkpoint (eval mode); FileNotFoundError / ValueError name the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"localizer checkpoint not found: {path}")
-    try:
-        p = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001
-        raise ValueError(f"corrupt or unreadable localizer checkpoint {path}: {e}") from e
-    if not isinstance(p, dict) or p.get("format") != LOCALIZER_FORMAT:
-        raise ValueError(f"{path} is not a localizer checkpoint (format {LOCALIZER_FORMAT})")
-    loc = Localizer(LocalizerConfig.from_dict(p["config"]))
-    try:
-        loc.load_state_dict(p["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"weights in {path} do not match their config: {e}") from e
-    return loc.eval()
+    p = read_payload(path, LOCALIZER_FORMAT, "localizer")
+    return load_weights(Localizer(LocalizerConfig.from_dict(p["config"])), p, path)
 
 
 @dataclass

@@ -10,6 +10,7 @@ from torch import nn
 
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import pose2d_to_cam_torch
+from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
 from rnr_viz.model.configs import RNRMapConfig
 from rnr_viz.model.decoder import LatentRenderer, RenderOutput
 from rnr_viz.model.encoder import Encoder
@@ -96,36 +97,15 @@ class RNRMap(nn.Module):
 
 def save_checkpoint(model: RNRMap, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
     """Write ``{format, config, state_dict, meta}`` to ``path`` (parent dirs created)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"format": CHECKPOINT_FORMAT, "config": model.cfg.to_dict(), "state_dict": model.state_dict(),
-               "meta": meta or {}}
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
-    return path
+    return save_module(model, model.cfg.to_dict(), CHECKPOINT_FORMAT, path, meta)
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load and check a checkpoint dict; FileNotFoundError / ValueError name the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"RNR-Map checkpoint not found: {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - torch raises many types on corrupt files
-        raise ValueError(f"corrupt or unreadable RNR-Map checkpoint {path}: {e}") from e
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT or "state_dict" not in payload:
-        raise ValueError(f"{path} is not an RNR-Map checkpoint (format {CHECKPOINT_FORMAT})")
-    return payload
+    return read_payload(path, CHECKPOINT_FORMAT, "RNR-Map")
 
 
 def load_checkpoint(path: str | Path) -> RNRMap:
     """Rebuild the model from a checkpoint's stored config and weights (eval mode)."""
     payload = read_checkpoint(path)
-    model = RNRMap(RNRMapConfig.from_dict(payload["config"]))
-    try:
-        model.load_state_dict(payload["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"weights in {path} do not match their config: {e}") from e
-    return model.eval()
+    return load_weights(RNRMap(RNRMapConfig.from_dict(payload["config"])), payload, path)

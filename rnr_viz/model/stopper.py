@@ -22,6 +22,8 @@ import torch.nn.functional as F
 from jaxtyping import Float
 from torch import nn
 
+from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
+
 STOPPER_FORMAT = 1
 """Version of the checkpoint layout written by :func:`save_stopper`."""
 
@@ -149,32 +151,13 @@ class Stopper(nn.Module):
 
 def save_stopper(model: Stopper, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
     """Write ``{format, config, state_dict, meta}`` (parent dirs created, atomic)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": STOPPER_FORMAT, "config": model.cfg.to_dict(), "state_dict": model.state_dict(),
-                "meta": meta or {}}, tmp)
-    tmp.replace(path)
-    return path
+    return save_module(model, model.cfg.to_dict(), STOPPER_FORMAT, path, meta)
 
 
 def load_stopper(path: str | Path) -> Stopper:
     """Rebuild F_stop from :func:`save_stopper` output (eval mode); FileNotFoundError / ValueError name the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"F_stop checkpoint not found: {path}")
-    try:
-        p = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001
-        raise ValueError(f"unreadable F_stop checkpoint {path}: {e}") from e
-    if not isinstance(p, dict) or p.get("format") != STOPPER_FORMAT:
-        raise ValueError(f"{path} is not an F_stop checkpoint (format {STOPPER_FORMAT})")
-    model = Stopper(StopperConfig.from_dict(p["config"]))
-    try:
-        model.load_state_dict(p["state_dict"])
-    except RuntimeError as e:
-        raise ValueError(f"weights in {path} do not match their config: {e}") from e
-    return model.eval()
+    p = read_payload(path, STOPPER_FORMAT, "F_stop")
+    return load_weights(Stopper(StopperConfig.from_dict(p["config"])), p, path)
 
 
 def default_stopper_path() -> Path:

@@ -1,0 +1,48 @@
+"""One checkpoint layout for every network of rnr-viz: ``{format, config, state_dict, meta}`` written atomically.
+
+Each model module (``rnr_map``, ``localizer``, ``stopper``) keeps its own format number and config class and calls
+these helpers, so missing, corrupt, foreign and mismatched files fail the same clear way everywhere.
+"""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+
+def save_module(module: nn.Module, config: dict[str, Any], fmt: int, path: str | Path,
+                meta: dict[str, Any] | None = None) -> Path:
+    """Write ``{format, config, state_dict, meta}`` to ``path`` (parent dirs created, atomic rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": fmt, "config": config, "state_dict": module.state_dict(),
+               "meta": json.loads(json.dumps(meta or {}, default=str))}
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_payload(path: str | Path, fmt: int, what: str) -> dict[str, Any]:
+    """Load and check a checkpoint dict of format ``fmt``; FileNotFoundError / ValueError name ``what`` and the path."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} checkpoint not found: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises many types on corrupt files
+        raise ValueError(f"corrupt or unreadable {what} checkpoint {path}: {e}") from e
+    if not isinstance(payload, dict) or payload.get("format") != fmt or "state_dict" not in payload:
+        raise ValueError(f"{path} is not an {what} checkpoint (format {fmt})")
+    return payload
+
+
+def load_weights(module: nn.Module, payload: dict[str, Any], path: str | Path) -> nn.Module:
+    """Load ``payload``'s weights into ``module`` (ValueError when they do not fit its config); eval mode."""
+    try:
+        module.load_state_dict(payload["state_dict"])
+    except RuntimeError as e:
+        raise ValueError(f"weights in {path} do not match their config: {e}") from e
+    return module.eval()
