@@ -10,19 +10,26 @@ import torch
 
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.model.localizer import Localizer, default_localizer_path, load_localizer
+from rnr_viz.model.localizer import Localizer, LocalizerConfig, default_localizer_path, load_localizer
 from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
 
 FIG_DIR = Path(__file__).resolve().parents[2] / "benchmarks" / "figures"
 
 
-def load_models(autoencoder: str, localizer: str, variant: str) -> tuple[RNRMap, Localizer | None, dict]:
-    """The autoencoder (shipped unless given) and F_loc (shipped ``variant`` unless given; None if absent)."""
+def load_models(autoencoder: str, localizer: str, variant: str, seed: int = 0) -> tuple[RNRMap, Localizer, dict]:
+    """The autoencoder (shipped unless given) and F_loc (shipped ``variant`` unless given).
+
+    Without F_loc weights a seeded UNTRAINED F_loc (the raw latent correlation) is used, with a printed warning and
+    ``"untrained (no weights at PATH)"`` recorded as the localizer in the returned provenance (saved in the JSON)."""
     ae = Path(autoencoder) if autoencoder else default_weights_path()
     model = load_checkpoint(ae)
     lp = Path(localizer) if localizer else default_localizer_path(variant)
-    loc = load_localizer(lp) if lp.is_file() else None
-    return model, loc, {"autoencoder": str(ae), "localizer": str(lp) if loc is not None else "missing"}
+    if lp.is_file():
+        return model, load_localizer(lp), {"autoencoder": str(ae), "localizer": str(lp)}
+    print(f"warning: no localizer weights at {lp}: using the UNTRAINED F_loc (raw correlation)")
+    torch.manual_seed(seed)
+    loc = Localizer(LocalizerConfig()).eval()
+    return model, loc, {"autoencoder": str(ae), "localizer": f"untrained (no weights at {lp})"}
 
 
 @dataclass

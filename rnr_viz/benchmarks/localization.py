@@ -29,7 +29,7 @@ import torch
 from rnr_viz.benchmarks._locbench import FIG_DIR, TrajectoryCase, build_case, example_figure, load_models, recall_rows
 from rnr_viz.benchmarks.common import format_table, save_results
 from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.model.localizer import Localizer, LocalizerConfig, localize
+from rnr_viz.model.localizer import Localizer, localize
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.training.loc_data import yaw_error
 
@@ -157,11 +157,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--figure-dir", default=str(FIG_DIR))
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant)
-    if loc is None:
-        print(f"warning: no localizer weights at {weights['localizer']}: using the UNTRAINED F_loc (raw correlation)")
-        torch.manual_seed(a.seed)
-        loc = Localizer(LocalizerConfig()).eval()
+    model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant, a.seed)
     cases = make_cases(model, a.queries, a.data_root, a.seed)
     recs, case_of = [], []
     for case in cases:

@@ -23,7 +23,6 @@ from rnr_viz.benchmarks.common import format_table, save_results
 from rnr_viz.benchmarks.localization import make_cases, run_floc
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.model.localizer import Localizer, LocalizerConfig
 from rnr_viz.scene.renderer import Renderer
 from rnr_viz.scene.types import SceneMesh
 
@@ -85,11 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--results-dir", default=None)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant)
-    if loc is None:
-        print(f"warning: no localizer weights at {weights['localizer']}: using the UNTRAINED F_loc")
-        torch.manual_seed(a.seed)
-        loc = Localizer(LocalizerConfig()).eval()
+    model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant, a.seed)
     rng = np.random.default_rng([a.seed, 7])
     cases = make_cases(model, a.queries, a.data_root, a.seed)
     base, per = [], {name: [] for name, _, _ in LEVELS}
