@@ -1,7 +1,7 @@
 """CLI: evaluate an image-goal agent on an episode file and print the per-split table (RNR-Map Table 1 protocol).
 
 ``python -m rnr_viz.eval --agent oracle|random|rnr|rnr_no_latent|rnr_latent_only|rnr_no_track|frontier
---episodes episodes/test.json.gz [--noise] [--limit N] [--workers N] [--out benchmarks/results/eval_<agent>.json]``
+--episodes episodes/test.json.gz [--noise] [--limit N] [--per-split N] [--workers N] [--out benchmarks/results/eval_<agent>.json]``
 
 Episodes are independent jobs run by an :class:`EpisodeExecutor` (in-process, or a process pool with one
 torch thread per worker); each result is appended to ``<out stem>.episodes.jsonl`` as it finishes, and a rerun skips
@@ -43,6 +43,8 @@ class EvalConfig:
     """Active Neural SLAM actuation and odometry noise on (the headline setting) or off."""
     limit: int | None = None
     """Evaluate only the first N episodes."""
+    per_split: int | None = None
+    """Evaluate only the first N episodes of each split (after ``limit``)."""
     out: Path | None = None
     """Results JSON (default: benchmarks/results/eval_<agent>[_noise].json)."""
     max_steps: int = 500
@@ -89,6 +91,21 @@ AGENTS: dict[str, AgentSpec] = {
        for name in ("rnr", "rnr_no_latent", "rnr_latent_only", "rnr_no_track", "frontier")},
 }
 """Agent factories by name."""
+
+
+def first_per_split(episodes: list[Episode], n: int | None) -> list[Episode]:
+    """The first ``n`` episodes of each split, in file order (all when ``n`` is None)."""
+    if n is None:
+        return list(episodes)
+    if n < 1:
+        raise ValueError(f"--per-split must be >= 1, got {n}")
+    seen: dict[str, int] = {}
+    out = []
+    for e in episodes:
+        if seen.get(e.split, 0) < n:
+            seen[e.split] = seen.get(e.split, 0) + 1
+            out.append(e)
+    return out
 
 
 def resolve_scene(scene_id: str) -> Path:
@@ -247,7 +264,7 @@ def main(cfg: EvalConfig) -> dict:
     from rnr_viz.benchmarks.common import save_results
 
     agent_spec(cfg.agent)
-    episodes = load_episodes(cfg.episodes)[: cfg.limit]
+    episodes = first_per_split(load_episodes(cfg.episodes)[: cfg.limit], cfg.per_split)
     if not episodes:
         raise ValueError(f"{cfg.episodes}: no episodes to evaluate")
     out = cfg.out or Path("benchmarks/results") / f"eval_{cfg.agent}{'_noise' if cfg.noise else ''}.json"

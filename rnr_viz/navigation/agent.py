@@ -28,7 +28,8 @@ from rnr_viz.navigation.last_mile import GoalMatcher, LastMileConfig, goal_in_ma
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
 from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
                                       to_tensors)
-from rnr_viz.navigation.planner import PlannerConfig, arrival_field, carrot, descend, speed_map, steer, string_pull
+from rnr_viz.navigation.planner import (PlannerConfig, arrival_field, carrot, descend, heading_to, speed_map, steer,
+                                        string_pull)
 from rnr_viz.navigation.voronoi import GraphConfig, build_graph
 from rnr_viz.scene.types import Action, Observation
 
@@ -70,6 +71,12 @@ class NavAgentConfig:
     """Within this of the goal estimate the last mile continues despite failures, metres."""
     stuck_collisions: int = 3
     """Collisions in a row that trigger a recovery manoeuvre."""
+    stuck_window: int = 40
+    """Progress check: when the agent moved less than ``stuck_distance`` over this many steps (after the spin) ..."""
+    stuck_distance: float = 0.3
+    """... metres, its target is dropped (marked visited) and a recovery manoeuvre runs."""
+    blocked_turns_forward: int = 2
+    """Aligned with the path but the forward step looks blocked this many times in a row: step forward anyway."""
     window_margin: float = 1.5
     """Planning window margin around the touched cells, metres."""
     seed: int = 0
@@ -102,7 +109,7 @@ class RNRNavAgent:
         """Start an episode: m_trg and the goal's keypoints from the goal view; empty maps anchored at the start."""
         self.K = Intrinsics.from_hfov(*goal_rgb.shape[:2])
         self.query: QueryMap = build_query(self.model, goal_rgb, goal_depth, self.K)
-        self.matcher = GoalMatcher(goal_rgb, self.K, self.cfg.last_mile)
+        self.matcher = GoalMatcher(goal_rgb, self.K, self.cfg.last_mile, goal_depth)
         self.map_state = self.model.new_map()
         self.occ = OccupancyMap(self.cfg.occupancy)
         key = episode.episode_id.encode() if episode is not None else b""
@@ -118,6 +125,8 @@ class RNRNavAgent:
         self.lm_failures = 0
         self.fstop_run = 0
         self.collisions = 0
+        self.blocked_turns = 0
+        self.trail: list[np.ndarray] = []
         self.plan_cache: dict | None = None
         self.last_explore = -10**9
         self.view = AgentView(map_state=self.map_state, occupancy_cell=self.cfg.occupancy.cell_size)
@@ -177,6 +186,12 @@ class RNRNavAgent:
         if self.queue:
             self.view.mode = "spin" if self.t < self.cfg.spin_steps else "recover"
             return self.queue.pop(0)
+        if self._no_progress():
+            self.collisions = self.cfg.stuck_collisions  # same manoeuvre as repeated collisions
+            if self.target is not None and self.goal_est is None:
+                self.visited.append(self.target)
+                self.target = None
+            self.trail = []
         if self.collisions >= self.cfg.stuck_collisions:
             self.collisions = 0
             turn = Action.TURN_LEFT if self.rng.random() < 0.5 else Action.TURN_RIGHT
@@ -191,6 +206,15 @@ class RNRNavAgent:
             self.view.mode = "explore"
             self._choose_target(tm)
         return self._follow(tm)
+
+    def _no_progress(self) -> bool:
+        """True when, after the look-around, the last ``stuck_window`` positions stay within ``stuck_distance``."""
+        c = self.cfg
+        self.trail.append(self.pose.xz.copy())
+        if self.t < c.spin_steps or len(self.trail) < c.stuck_window:
+            return False
+        self.trail = self.trail[-c.stuck_window:]
+        return float(np.linalg.norm(np.asarray(self.trail) - self.trail[-1], axis=1).max()) < c.stuck_distance
 
     def _stopper_and_last_mile(self, obs: Observation, tm: dict) -> bool:
         """Run F_stop / the matcher; update the goal estimate; True when the agent should STOP now."""
@@ -322,7 +346,16 @@ class RNRNavAgent:
         goal_xz = self.occ.cell_to_xz(goal_pt + pc["offset"]) if goal_pt is not None else self.target
         if len(raw) <= 1:
             goal_xz = self.target
-        action = steer(self.pose.xz, self.pose.yaw, goal_xz, self._forward_free(), c.planner)
+        free = self._forward_free()
+        action = steer(self.pose.xz, self.pose.yaw, goal_xz, free, c.planner)
+        aligned = abs(heading_to(self.pose.xz, self.pose.yaw, goal_xz)) <= c.planner.heading_tolerance
+        self.blocked_turns = self.blocked_turns + 1 if aligned and not free else 0
+        if self.blocked_turns > c.blocked_turns_forward:
+            # the plan goes ahead but the map says the step is blocked (an inflated or stale cell): try the step;
+            # a real obstacle then shows as a collision, is marked and re-planned around (else turn-back-and-forth
+            # deadlock, measured in 2 of 12 test episodes)
+            self.blocked_turns = 0
+            action = Action.MOVE_FORWARD
         near_goal = self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked
         if near_goal and self.collisions >= 2:
             action = Action.STOP

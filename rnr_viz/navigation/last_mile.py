@@ -4,8 +4,12 @@ Perspective-n-Point (EPnP) inside RANSAC, and the goal camera centre ``-R^T t`` 
 
 This is the **OpenCV SIFT variant** of SLING's last mile: SLING and RNR-Map used SuperGlue matches; here SIFT
 (``cv2.SIFT_create``) with Lowe's ratio test on images up-sampled ``upscale`` times (128 px views give too few
-keypoints otherwise), a known weaker matcher. Failure (back to exploration) when fewer than ``min_inliers`` (20)
-RANSAC inliers remain or the estimated distance is ``>= max_distance`` (4 m).
+keypoints otherwise) and a low contrast threshold (our procedural textures are low-contrast), a known weaker matcher.
+Failure (back to exploration) when fewer than ``min_inliers`` (20) RANSAC inliers remain, when the estimated distance
+is ``>= max_distance`` (4 m), or - when the goal's depth is known (our goals are RGB-D) - when fewer than
+``min_inliers`` matches agree in 3-D: both keypoints back-projected with their own depth, the current ones moved by
+the PnP pose, within ``max_3d_residual`` of the goal ones. Measured on 160 view/goal pairs 0.3-1.5 m apart in 4 val
+apartments (``python -m rnr_viz.bench last_mile``).
 """
 
 import math
@@ -23,8 +27,12 @@ from rnr_viz.geometry.transforms import Pose2D, T_agent_cam
 class LastMileConfig:
     """Matching and PnP parameters."""
 
-    ratio: float = 0.8
+    ratio: float = 0.85
     """Lowe ratio-test threshold."""
+    contrast_threshold: float = 0.01
+    """SIFT detector contrast threshold (OpenCV default 0.04 finds too few keypoints on our textures)."""
+    max_3d_residual: float = 0.25
+    """3-D check (with the goal depth): a match agrees when its points are within this after the PnP pose, metres."""
     min_matches: int = 20
     """Fewer ratio-test matches (with valid depth) than this fail before PnP."""
     min_inliers: int = 20
@@ -38,7 +46,7 @@ class LastMileConfig:
     pairs 0.5-2 m apart vs 2 of 16 at 4 px (measured, NAVIGATION.md)."""
     ransac_iterations: int = 200
     """RANSAC iterations."""
-    n_features: int = 500
+    n_features: int = 1000
     """SIFT features per image."""
     seed: int = 0
     """Seeds OpenCV's RNG before RANSAC (deterministic estimates)."""
@@ -63,6 +71,8 @@ class LastMileResult:
     """Goal camera centre in the current OpenCV camera frame, metres."""
     R_goal_cur: Float[np.ndarray, "3 3"] | None = None
     """Rotation mapping current-camera points into the goal camera frame."""
+    agree_3d: int = -1
+    """Matches consistent in 3-D with the goal depth (-1: not checked)."""
 
     @property
     def distance(self) -> float:
@@ -88,12 +98,15 @@ class GoalMatcher:
         cfg: parameters.
     """
 
-    def __init__(self, goal_rgb: UInt8[np.ndarray, "H W 3"], K: Intrinsics, cfg: LastMileConfig = LastMileConfig()
-                 ) -> None:
+    def __init__(self, goal_rgb: UInt8[np.ndarray, "H W 3"], K: Intrinsics, cfg: LastMileConfig = LastMileConfig(),
+                 goal_depth: Float[np.ndarray, "H W"] | None = None) -> None:
         if goal_rgb.shape[:2] != K.hw:
             raise ValueError(f"goal image is {goal_rgb.shape[:2]} but intrinsics are for {K.hw}")
+        if goal_depth is not None and goal_depth.shape != goal_rgb.shape[:2]:
+            raise ValueError(f"goal depth is {goal_depth.shape} but the goal image is {goal_rgb.shape[:2]}")
         self.cfg, self.K = cfg, K
-        self._sift = cv2.SIFT_create(nfeatures=cfg.n_features)
+        self._goal_depth = None if goal_depth is None else np.asarray(goal_depth, np.float64)
+        self._sift = cv2.SIFT_create(nfeatures=cfg.n_features, contrastThreshold=cfg.contrast_threshold)
         self._matcher = cv2.BFMatcher(cv2.NORM_L2)
         kp, self._goal_desc = self._sift.detectAndCompute(_gray(goal_rgb, cfg.upscale), None)
         self._goal_gray = _gray(goal_rgb, 1.0).astype(np.float32)
@@ -117,6 +130,11 @@ class GoalMatcher:
         """Goal camera pose relative to the current camera from one RGB-D view."""
         cur_uv, goal_uv = self.match(rgb)
         res = solve_goal_pose(cur_uv, goal_uv, depth, self.K, self.cfg)
+        if res.ok and self._goal_depth is not None:
+            res.agree_3d = agreement_3d(res, cur_uv, goal_uv, depth, self._goal_depth, self.K, self.cfg.max_3d_residual)
+            if res.agree_3d < self.cfg.min_inliers:
+                return LastMileResult(False, res.matches, res.inliers,
+                                      f"{res.agree_3d} matches agree in 3-D < {self.cfg.min_inliers}", agree_3d=res.agree_3d)
         if res.ok and res.distance < self.cfg.near_distance:
             angle = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(res.R_goal_cur)) - 1.0) / 2.0))))
             diff = float(np.abs(_gray(rgb, 1.0).astype(np.float32) - self._goal_gray).mean())
@@ -160,6 +178,26 @@ def solve_goal_pose(cur_uv: Float[np.ndarray, "M 2"], goal_uv: Float[np.ndarray,
     if res.distance >= cfg.max_distance:
         return LastMileResult(False, n, n_in, f"distance {res.distance:.2f} m >= {cfg.max_distance}", centre, R)
     return res
+
+
+def agreement_3d(res: LastMileResult, cur_uv: Float[np.ndarray, "M 2"], goal_uv: Float[np.ndarray, "M 2"],
+                 depth: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                 max_residual: float) -> int:
+    """How many matches agree in 3-D with the PnP pose: current and goal keypoints back-projected with their own
+    depth, the current points moved into the goal camera by (R, t = -R c), within ``max_residual`` metres."""
+    if res.R_goal_cur is None or res.goal_cam is None or len(cur_uv) == 0:
+        return 0
+    H, W = depth.shape
+    pc = np.clip(np.floor(cur_uv).astype(np.int64), 0, [W - 1, H - 1])
+    pg = np.clip(np.floor(goal_uv).astype(np.int64), 0, [W - 1, H - 1])
+    dc = depth[pc[:, 1], pc[:, 0]].astype(np.float64)
+    dg = goal_depth[pg[:, 1], pg[:, 0]].astype(np.float64)
+    keep = (dc > 0) & (dg > 0) & np.isfinite(dc) & np.isfinite(dg)
+    if not keep.any():
+        return 0
+    R = res.R_goal_cur
+    moved = unproject(K, cur_uv[keep], dc[keep]) @ R.T - R @ res.goal_cam
+    return int((np.linalg.norm(moved - unproject(K, goal_uv[keep], dg[keep]), axis=1) < max_residual).sum())
 
 
 def goal_in_map(result: LastMileResult, pose: Pose2D) -> Float[np.ndarray, "2"]:

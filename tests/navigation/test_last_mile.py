@@ -68,3 +68,25 @@ def test_matcher_runs_on_rendered_views(box_room):
     m = GoalMatcher(g.rgb, K)
     cur_uv, goal_uv = m.match(g.rgb)  # the goal view against itself: many identical matches
     assert len(cur_uv) >= 20 and np.allclose(cur_uv, goal_uv, atol=1e-3)
+
+
+def test_3d_agreement_with_goal_depth():
+    K, uv, goal_uv, depth, c = _synthetic(60, outliers=10)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert res.ok
+    # the goal view's depth at its keypoints, from the same synthetic geometry
+    a = math.radians(20.0)
+    R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
+    v, u = np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)
+    p_goal = (np.stack([(uv[:, 0] - K.cx) / K.fx * depth[v, u], (uv[:, 1] - K.cy) / K.fy * depth[v, u],
+                        depth[v, u]], 1) - c) @ R.T
+    goal_depth = np.zeros((128, 128))
+    gu = np.clip(np.floor(goal_uv).astype(int), 0, 127)
+    inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)
+    goal_depth[gu[inside, 1], gu[inside, 0]] = p_goal[inside, 2]
+    from rnr_viz.navigation.last_mile import agreement_3d
+
+    n_good = agreement_3d(res, uv, goal_uv, depth, goal_depth, K, 0.15)
+    true_inside = int(inside[10:].sum())  # the 50 true correspondences whose goal pixel is in the goal image
+    assert true_inside >= 15 and true_inside - 2 <= n_good <= true_inside + int(inside[:10].sum() > 0)
+    assert agreement_3d(res, uv, goal_uv, depth, goal_depth + 1.0 * (goal_depth > 0), K, 0.15) == 0

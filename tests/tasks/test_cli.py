@@ -44,3 +44,14 @@ def test_eval_errors(tmp_path: Path) -> None:
         rnr_eval.main(rnr_eval.EvalConfig(agent="nope", episodes=tmp_path / "x.json.gz"))
     with pytest.raises(FileNotFoundError, match="not found"):
         rnr_eval.resolve_scene(str(tmp_path / "missing.glb"))
+
+
+def test_first_per_split() -> None:
+    from types import SimpleNamespace
+
+    eps = [SimpleNamespace(split=s, i=i) for i, s in enumerate(["a", "b", "a", "a", "c", "b", "b"])]
+    got = rnr_eval.first_per_split(eps, 2)
+    assert [e.i for e in got] == [0, 1, 2, 4, 5]
+    assert rnr_eval.first_per_split(eps, None) == eps
+    with pytest.raises(ValueError):
+        rnr_eval.first_per_split(eps, 0)

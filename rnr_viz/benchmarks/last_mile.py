@@ -1,0 +1,85 @@
+"""Benchmark of the last mile's keypoint + PnP goal estimate (``rnr_viz.navigation.last_mile``) on rendered pairs.
+
+``python -m rnr_viz.bench last_mile [--scenes 4 --pairs-per-scene 40]``: in val-split apartments, a random goal camera
+and a current camera 0.3-1.5 m behind it (lateral +-0.4 m, yaw +-25 deg); per matcher setting: how many estimates
+are accepted, how many land within 0.5 m of the true goal ("good"), the median error, and ms per estimate.
+"""
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rnr_viz.benchmarks.common import format_table, save_results
+
+
+@dataclass(frozen=True)
+class LastMileBenchConfig:
+    """Pairs to sample."""
+
+    scenes: int = 4
+    """Val-split apartments used."""
+    pairs_per_scene: int = 40
+    """View/goal pairs per apartment."""
+    seed: int = 0
+    """Pair sampling seed."""
+
+
+def _pairs(cfg: LastMileBenchConfig) -> list[tuple]:
+    from rnr_viz.geometry.transforms import Pose2D
+    from rnr_viz.scene.mesh_io import load_scene
+    from rnr_viz.scene.simulator import SimConfig, Simulator
+    from rnr_viz.scene.splits import scene_path, split_seeds
+
+    rng = np.random.default_rng(cfg.seed)
+    out = []
+    for seed in split_seeds("val")[: cfg.scenes]:
+        sim = Simulator(load_scene(scene_path("val", seed)), SimConfig())
+        n = 0
+        while n < cfg.pairs_per_scene:
+            g = sim.sample_navigable_pose(rng, min_clearance=0.3)
+            local = np.array([rng.uniform(-0.4, 0.4), rng.uniform(0.3, 1.5)])  # +z = behind the goal camera
+            cxz = g.apply(local)
+            if not sim.is_navigable(cxz):
+                continue
+            c = Pose2D(float(cxz[0]), float(cxz[1]), g.yaw + np.radians(rng.uniform(-25, 25)))
+            out.append((*sim.observe(g), *sim.observe(c), c, g))
+            n += 1
+    return out
+
+
+def _run(pairs: list[tuple], lm_cfg, use_goal_depth: bool) -> dict[str, float]:
+    from rnr_viz.geometry.camera import Intrinsics
+    from rnr_viz.navigation.last_mile import GoalMatcher, goal_in_map
+
+    K = Intrinsics.from_hfov(*pairs[0][0].shape[:2])
+    errs, ms = [], []
+    for g_rgb, g_depth, c_rgb, c_depth, c, g in pairs:
+        m = GoalMatcher(g_rgb, K, lm_cfg, g_depth if use_goal_depth else None)
+        t0 = time.perf_counter()
+        r = m.estimate(c_rgb, c_depth)
+        ms.append((time.perf_counter() - t0) * 1e3)
+        if r.ok:
+            errs.append(float(np.linalg.norm(goal_in_map(r, c) - g.xz)))
+    e = np.asarray(errs)
+    return {"pairs": len(pairs), "accepted": len(e), "good_0.5m": int((e < 0.5).sum()),
+            "false_accepts": int((e >= 0.5).sum()), "median_error_m": float(np.median(e)) if len(e) else float("nan"),
+            "ms_median": float(np.median(ms))}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    import tyro
+
+    from rnr_viz.navigation.last_mile import LastMileConfig
+
+    cfg = tyro.cli(LastMileBenchConfig, args=argv, prog="python -m rnr_viz.bench last_mile")
+    pairs = _pairs(cfg)
+    base = LastMileConfig()
+    old = replace(base, ratio=0.8, contrast_threshold=0.04, n_features=500)
+    settings = {"previous (SIFT ct 0.04, ratio 0.8, no 3-D check)": (old, False),
+                "SIFT ct 0.01, ratio 0.85, no 3-D check": (base, False),
+                "default: SIFT ct 0.01, ratio 0.85, 3-D check": (base, True)}
+    rows = {name: _run(pairs, c, d) for name, (c, d) in settings.items()}
+    table = format_table([{"setting": k, **v} for k, v in rows.items()])
+    save_results("last_mile", dict(cfg.__dict__), rows, table)
+    return rows
