@@ -16,7 +16,9 @@ from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.scene.types import Action
 from rnr_viz.tasks.episodes import Episode, make_episode
 from rnr_viz.viewer import draw, scene_nodes
-from rnr_viz.viewer.agents import MANUAL, ablation_variant, supported_ablations, unavailable_reason
+from rnr_viz.viewer.agents import (
+    MANUAL, NOISE_DEPENDENT, ablation_variant, supported_ablations, unavailable_reason,
+)
 from rnr_viz.viewer.camera import floor_hit, heading_of
 from rnr_viz.viewer.panel_images import heatmap_rgb, upscale
 from rnr_viz.viewer.query_image import QueryImage, QueryImageError, decode_depth_png, decode_query, with_depth
@@ -190,9 +192,18 @@ def set_speed(self: "RnrVizApp", steps_per_s: float) -> None:
 
 
 def set_noise(self: "RnrVizApp", actuation: bool, odometry: bool) -> None:
-    """Switch the simulator's noise (takes effect at the next step)."""
+    """Switch the simulator's noise (takes effect at the next step). The navigation agents are built for a noise
+    setting (F_track runs only under noise), so for them the episode restarts with a rebuilt agent."""
     with self.state.lock:
+        before = any(self.state.sim.noise)
         self.state.sim.set_noise(actuation, odometry)
+        name = self.state.session.agent_name
+        rebuild = name in NOISE_DEPENDENT and before != any(self.state.sim.noise)
+    if rebuild:
+        self.restart()
+        track = "on" if any(self.state.sim.noise) and name != "rnr_no_track" else "off"
+        self.notify(None, "Agent rebuilt", f"{name} restarted for the new noise setting (F_track {track})",
+                    color="blue")
 
 
 def set_ablation(self: "RnrVizApp", name: str, on: bool) -> None:

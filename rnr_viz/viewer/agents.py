@@ -1,21 +1,26 @@
 """Agents the viewer can run, and the adapter that reads an agent's internal state for display.
 
-The viewer offers ``manual`` (the drive buttons choose each action), every agent of :data:`rnr_viz.eval.AGENTS`
-(``oracle``, ``random``, and ``rnr`` once the navigation layer registers it) and nothing else: agents are built
-through that one registry, so the app and ``python -m rnr_viz.eval`` run the same objects.
+The viewer offers ``manual`` (the drive buttons choose each action) and every agent of :data:`rnr_viz.eval.AGENTS`
+(``oracle``, ``random``, the RNR-Map agent ``rnr`` - the app's default - its ablations and ``frontier``) and nothing
+else: agents are built through that one registry, with the simulator's noise setting, so the app and
+``python -m rnr_viz.eval`` run the same objects.
 
 Agent state shown by the viewer (RNR-Map's navigation agent, paper Sec. 4.2, exposes it as ``agent.view``, the
 ``rnr_viz.navigation.parts.AgentView`` dataclass). :func:`read_agent_view` reads these attributes, each optional:
 ``map_state`` (its RNR-Map: ``MapState`` or ``LatentMap``), ``heatmap`` ((Hm, Wm) latent-score heatmap over the map
 cells), ``pose`` (estimated pose), ``nodes_xz`` ((N, 2)), ``edges`` ((E, 2) or pairs), ``scores`` ({"total": (N,)}),
 ``target_xz`` (the chosen target; the nearest node is marked chosen), ``path_xz`` ((P, 2)), ``stop_prob``,
-``timings_ms`` and ``occupancy``. Positions and poses are in the episode's **map frame** (anchored at the start pose),
-converted here with ``T_world_map``.
+``timings_ms``, ``occupancy`` (+ ``occupancy_cell``), ``mode`` and ``last_mile``. Positions and poses are in the
+episode's **map frame** (anchored at the start pose), converted here with ``T_world_map``.
+
+Timing: the view describes the agent after its latest ``act``, i.e. after it consumed the observation *before* the
+action just simulated; :class:`~rnr_viz.viewer.session.Session` pairs the estimated pose with the right record.
 
 Ablations (paper Table 3): the evaluation registry holds one agent per variant (``rnr``, ``rnr_no_latent``,
 ``rnr_no_track``); the viewer's two switches pick the variant (:func:`ablation_variant`).
 """
 
+import pickle
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,8 +76,18 @@ def unavailable_reason(name: str) -> str | None:
     return f"unknown agent {name!r}; choose from {agent_names()}"
 
 
-def build_agent(name: str, sim: Any, seed: int) -> Agent:
-    """A fresh agent by name (``manual`` or a key of ``rnr_viz.eval.AGENTS``).
+NOISE_DEPENDENT: frozenset[str] = frozenset({"rnr", "rnr_no_latent", "rnr_latent_only", "rnr_no_track", "frontier"})
+"""Agents built differently with noise on (F_track runs only under noise): rebuilt when the noise switches change."""
+
+
+def build_agent(name: str, sim: Any, seed: int, weights: Any = None) -> Agent:
+    """A fresh agent by name (``manual`` or a key of ``rnr_viz.eval.AGENTS``), built for ``sim``'s noise setting.
+
+    Args:
+        name: agent name.
+        sim: the simulator (its ``noise`` pair turns the navigation agent's F_track on).
+        seed: seed of stochastic agents.
+        weights: RNR-Map autoencoder checkpoint for agents that map themselves (None: their default).
 
     Raises:
         ValueError: with :func:`unavailable_reason` when the agent cannot be built.
@@ -85,8 +100,10 @@ def build_agent(name: str, sim: Any, seed: int) -> Agent:
     from rnr_viz.eval import AGENTS, EvalConfig
 
     try:
-        return AGENTS[name].make(sim, EvalConfig(agent=name, seed=seed))
-    except (FileNotFoundError, ImportError, RuntimeError, ValueError, KeyError) as e:  # e.g. weights not trained yet
+        noise = bool(any(getattr(sim, "noise", (False, False))))
+        return AGENTS[name].make(sim, EvalConfig(agent=name, seed=seed, noise=noise, weights=weights))
+    except (OSError, EOFError, pickle.UnpicklingError, ImportError, RuntimeError, ValueError, KeyError) as e:
+        # e.g. weights not trained yet, or a checkpoint being rewritten by a training run
         raise ValueError(f"agent {name!r} could not be built: {e}") from e
 
 
@@ -124,7 +141,11 @@ class AgentViewData:
     stop_prob: float | None = None
     timings_ms: dict[str, float] | None = None
     occupancy: np.ndarray | None = None
-    """Occupancy grid of the agent, if any."""
+    """Occupancy grid of the agent (map frame, UNSEEN 0 / FREE 1 / OCCUPIED 2), if any."""
+    occupancy_cell: float | None = None
+    """Cell side of ``occupancy``, metres."""
+    status: str | None = None
+    """The agent's mode and last-mile state, e.g. "explore · last mile: 12 matches < 20"."""
 
 
 def _first(view: Any, *names: str) -> Any:
@@ -173,10 +194,23 @@ def read_agent_view(agent: Any, T_world_map: Pose2D) -> AgentViewData | None:
     stop = getattr(view, "stop_prob", None)
     timings = getattr(view, "timings_ms", None)
     occ = getattr(view, "occupancy", None)
+    cell = getattr(view, "occupancy_cell", None)
     return AgentViewData(
         latent_state=_first(view, "map_state", "latent_map"),
         heatmap=None if heat is None else np.asarray(heat, np.float32),
         est_pose=None if est is None else T_world_map.compose(est), plan=_plan(view, T_world_map),
         stop_prob=None if stop is None else float(stop),
         timings_ms=None if not timings else {k: float(v) for k, v in dict(timings).items()},
-        occupancy=None if occ is None else np.asarray(occ))
+        occupancy=None if occ is None else np.asarray(occ), occupancy_cell=None if cell is None else float(cell),
+        status=_status(view))
+
+
+def _status(view: Any) -> str | None:
+    """``mode · last mile: ...`` from the view's ``mode`` / ``last_mile`` (None when it has neither)."""
+    mode, lm = getattr(view, "mode", None), getattr(view, "last_mile", None)
+    parts = [str(mode)] if mode else []
+    if mode and mode != "idle" and hasattr(view, "stop_prob") and getattr(view, "stop_prob") is None:
+        parts.append("F_stop off")  # it runs every step when present
+    if lm and lm != "inactive":
+        parts.append(f"last mile: {lm}")
+    return " · ".join(parts) or None

@@ -21,6 +21,7 @@ from rnr_viz.scene.simulator import SimConfig, Simulator
 from rnr_viz.scene.types import SceneMesh
 from rnr_viz.tasks.episodes import EpisodeFormatError, load_episodes
 from rnr_viz.viewer import scene_nodes
+from rnr_viz.viewer.agents import MANUAL, unavailable_reason
 from rnr_viz.viewer.controller import RnrVizApp
 from rnr_viz.viewer.localization import QueryLocalizer, load_query_localizer
 from rnr_viz.viewer.mapping import MapPipeline, MappingConfig
@@ -54,8 +55,9 @@ class AppConfig:
     """Seed of the simulator (noise), stochastic agents and random episodes."""
     noise: bool = False
     """Start with the Active Neural SLAM actuation and odometry noise on."""
-    agent: str = "manual"
-    """Initial agent: manual, oracle, random (or rnr once registered)."""
+    agent: str = "rnr"
+    """Initial agent: rnr (the RNR-Map navigation agent, shipped weights), its ablations rnr_no_latent /
+    rnr_latent_only / rnr_no_track, frontier, oracle, random or manual (drive with the buttons)."""
     episodes: Path = DEFAULT_EPISODES
     """Episode file (habitat-lab layout) offered by the episode picker."""
     episode: Path | None = None
@@ -160,7 +162,8 @@ def build_app(cfg: AppConfig, scene: SceneMesh | None = None, model: RNRMap | No
     all_eps, ep_note = _read_episodes(cfg.episodes)
     sim = make_sim(mesh, cfg)
     mapper = MapPipeline(model, sim.intrinsics, MappingConfig(pose_source=cfg.map_pose))
-    session = Session(sim, mapper, SessionConfig(seed=cfg.seed))
+    session = Session(sim, mapper, SessionConfig(seed=cfg.seed,
+                                                 agent_weights=None if cfg.weights is None else str(cfg.weights)))
     session.scene_ref = "" if scene is not None else str(cfg.scene)
     state = AppState(scene=mesh, sim=sim, session=session,
                      episodes=episodes_for_scene(all_eps, scenes[key].path), settings=ViewSettings(depth_max_m=cfg.depth_max_m))
@@ -180,13 +183,20 @@ def build_app(cfg: AppConfig, scene: SceneMesh | None = None, model: RNRMap | No
 
 
 def first_episode(app: RnrVizApp, cfg: AppConfig) -> None:
-    """Start the first episode: the first test episode of the scene, else a random one."""
+    """Start the first episode (the first test episode of the scene, else a random one) with ``cfg.agent``; an agent
+    that cannot be built (e.g. missing weights) falls back to the manual one, with a note for the CLI."""
     st = app.state
     split = next((e.split for e in st.episodes), "random")
     st.split = split
-    app.select_episode(split, 0)
-    if cfg.agent != st.session.agent_name:
-        app.select_agent(cfg.agent)
+    reason = unavailable_reason(cfg.agent)
+    if reason is None:
+        st.session.agent_name = cfg.agent  # the first episode starts with it (no throw-away manual episode)
+        app.select_episode(split, 0)
+    if st.session.recording is None or st.session.agent_name != cfg.agent:
+        st.session.agent_name = MANUAL
+        app.select_episode(split, 0)
+        app.notes.append(f"agent {cfg.agent!r} could not be started ({reason or 'see the warning above'}): "
+                         "running the manual agent")
 
 
 def switch_scene(app: RnrVizApp, key: str) -> None:

@@ -144,6 +144,8 @@ class RnrVizApp:
             snaps = [r.snapshot for r in st.session.recording.records[: idx + 1] if r.snapshot is not None]
             state = st.session.snapshot_state(snaps[-1]) if snaps else state
         pose_world = rec.odom_pose if m.cfg.pose_source == "odometry" else rec.gt_pose
+        if rec.est_pose is not None:  # the agent's own map: render it where the agent believes it is
+            pose_world = rec.est_pose
         pose_map = m.world_to_map(pose_world)
         K = st.sim.intrinsics.scaled(MAP_RENDER_HW, MAP_RENDER_HW)
         depth_max = st.settings.depth_max_m

@@ -42,6 +42,8 @@ def draw_paths(app: "RnrVizApp", recs: list[StepRecord]) -> None:
     if est:
         h = scene_nodes.draw_path(server, scene_nodes.ESTIMATED_PATH, est, y + 0.02, scene_nodes.ESTIMATED_PATH_COLOR)
         h.visible = s.show_est_path
+    else:  # an agent without a tracker: no stale path of an earlier episode
+        server.scene.remove_by_name(scene_nodes.ESTIMATED_PATH)
 
 
 def draw_layers(app: "RnrVizApp", rec: StepRecord) -> None:
@@ -58,6 +60,8 @@ def draw_layers(app: "RnrVizApp", rec: StepRecord) -> None:
         scene_nodes.draw_floor_layer(app.server, scene_nodes.MAP_HEATMAP, upscale(heatmap_rgba(heat), 256),
                                      m.T_world_map, cells, m.model.cfg.map.cell_size, st.scene.floor_y + 0.005,
                                      st.settings.show_heatmap_layer)
+    else:
+        app.server.scene.remove_by_name(scene_nodes.MAP_HEATMAP)
 
 
 def current_heatmap(app: "RnrVizApp", rec: StepRecord) -> np.ndarray | None:
@@ -71,6 +75,7 @@ def draw_plan(app: "RnrVizApp", rec: StepRecord) -> None:
     st = app.state
     plan = rec.plan
     if plan is None:
+        scene_nodes.draw_plan(app.server, None, None, None, None, None, st.scene.floor_y, st.settings.show_plan)
         return
     colors = None if plan.nodes_xz is None else score_colors(plan.scores, len(plan.nodes_xz))
     scene_nodes.draw_plan(app.server, plan.nodes_xz, plan.edges, colors, plan.chosen, plan.path_xz, st.scene.floor_y,
@@ -97,7 +102,7 @@ def draw_panels(app: "RnrVizApp", rec: StepRecord) -> None:
     est = [r.est_pose for r in recs if r.est_pose is not None]
     if est:
         paths.append((est, scene_nodes.ESTIMATED_PATH_COLOR))
-    imgs.plan.image = canvas.draw(paths, rec.gt_pose, None if ep is None else ep.goal, rec.plan)
+    imgs.plan.image = canvas.draw(paths, rec.gt_pose, None if ep is None else ep.goal, rec.plan, rec.occupancy)
 
 
 def draw_record(app: "RnrVizApp", rec: StepRecord, full: bool) -> None:

@@ -2,13 +2,15 @@
 
 Display only (numpy + OpenCV drawing). The plan view draws on the simulator's navigability grid (conventions:
 ``row = floor((z - origin_z) / res)``, ``col = floor((x - origin_x) / res)``; +Z down the image), so it needs no
-agent: trajectories, the goal, and, when the agent exposes them, its graph, node scores, chosen node and path.
+agent: trajectories, the goal, and, when the agent exposes them, its occupancy map (resampled onto that grid by
+:func:`occupancy_on_grid`), graph, node scores, chosen node and path.
 """
 
 import cv2
 import numpy as np
 from jaxtyping import Bool, Float, UInt8
 
+from rnr_viz.geometry.grid import map_xz_to_cell
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.viewer.colormaps import apply_colormap, colormap_lut
 from rnr_viz.viewer.records import PlanView
@@ -90,6 +92,25 @@ def score_colors(scores: Float[np.ndarray, "N"] | None, n: int) -> UInt8[np.ndar
     return colormap_lut("viridis")[np.round(t * 255).astype(np.uint8)]
 
 
+OCC_UNSEEN, OCC_FREE, OCC_OCCUPIED = 0, 1, 2
+"""Occupancy codes (those of ``rnr_viz.navigation.occupancy``)."""
+
+
+def occupancy_on_grid(occ: UInt8[np.ndarray, "N N"], cell: float, T_world_map: Pose2D, shape: tuple[int, int],
+                      origin_xz: np.ndarray, res: float) -> UInt8[np.ndarray, "R C"]:
+    """The agent's map-frame occupancy (square, anchor at the centre cell) sampled at the centres of a world grid
+    (``shape`` cells of ``res`` metres from ``origin_xz``; nearest cell, UNSEEN outside the agent's map)."""
+    R, C = shape
+    rows, cols = np.mgrid[0:R, 0:C]
+    world = np.stack([origin_xz[0] + (cols + 0.5) * res, origin_xz[1] + (rows + 0.5) * res], -1)
+    rc = map_xz_to_cell(T_world_map.inverse().apply(world.reshape(-1, 2)), occ.shape[0], cell)
+    n = occ.shape[0]
+    inside = (rc >= 0).all(1) & (rc < n).all(1)
+    out = np.zeros(R * C, np.uint8)
+    out[inside] = occ[rc[inside, 0], rc[inside, 1]]
+    return out.reshape(R, C)
+
+
 class PlanCanvas:
     """Top-down drawing on a navigability grid (see module docstring), cropped to the navigable area."""
 
@@ -103,9 +124,24 @@ class PlanCanvas:
         crop = navigable[self.r0:r1, self.c0:c1]
         self.scale = size / max(crop.shape)
         self.origin_xz, self.res = np.asarray(origin_xz, np.float64), float(res)
-        base = np.where(crop[..., None], np.array([225, 225, 230], np.uint8), np.array([60, 60, 70], np.uint8))
-        self.base = cv2.resize(base, (round(crop.shape[1] * self.scale), round(crop.shape[0] * self.scale)),
-                               interpolation=cv2.INTER_NEAREST)
+        self._r1, self._c1 = r1, c1
+        self._navigable = crop
+        self._size = (round(crop.shape[1] * self.scale), round(crop.shape[0] * self.scale))
+        self.base = self._resize(np.where(crop[..., None], np.array([225, 225, 230], np.uint8),
+                                          np.array([60, 60, 70], np.uint8)))
+
+    def _resize(self, img: np.ndarray) -> np.ndarray:
+        return cv2.resize(img, self._size, interpolation=cv2.INTER_NEAREST)
+
+    def occupancy_base(self, occ: UInt8[np.ndarray, "R C"]) -> UInt8[np.ndarray, "h w 3"]:
+        """The canvas background from the agent's occupancy on the navigability grid: free cells light, occupied
+        cells brick red, unseen cells dimmed (the true navigable area in mid grey, for reference)."""
+        o = occ[self.r0:self._r1, self.c0:self._c1]
+        img = np.where(self._navigable[..., None], np.array([105, 105, 115], np.uint8),
+                       np.array([50, 50, 58], np.uint8))
+        img[o == OCC_FREE] = (230, 230, 236)
+        img[o == OCC_OCCUPIED] = (170, 60, 50)
+        return self._resize(img)
 
     def px(self, xz: np.ndarray) -> np.ndarray:
         """World (x, z) -> integer pixel (u, v) on the canvas."""
@@ -115,9 +151,10 @@ class PlanCanvas:
         return np.round(np.stack([col, row], -1) * self.scale).astype(np.int32)
 
     def draw(self, paths: list[tuple[list[Pose2D], tuple[int, int, int]]], pose: Pose2D, goal: Pose2D | None,
-             plan: PlanView | None) -> UInt8[np.ndarray, "h w 3"]:
-        """Canvas with the plan (graph, scores, chosen node, path), trajectories, the goal and the agent."""
-        img = self.base.copy()
+             plan: PlanView | None, occupancy: UInt8[np.ndarray, "R C"] | None = None) -> UInt8[np.ndarray, "h w 3"]:
+        """Canvas with the agent's occupancy map (if given, on the navigability grid), the plan (graph, scores,
+        chosen node, path), trajectories, the goal and the agent."""
+        img = self.base.copy() if occupancy is None else self.occupancy_base(occupancy)
         if plan is not None and plan.nodes_xz is not None and len(plan.nodes_xz):
             p = self.px(plan.nodes_xz)
             if plan.edges is not None:

@@ -7,8 +7,10 @@ every ``snapshot_every`` steps and on the last step; the PCA and heatmap images 
 
 File layout (``np.savez_compressed``, no pickles): ``meta`` (a JSON string: format, config, episode, per-step
 scalars, plan), stacked arrays ``rgb (N,H,W,3) uint8``, ``depth (N,H,W) float16``, ``pca (N,Hm,Wm,3) uint8``,
-``heatmap (N,Hm,Wm) float16`` (NaN where a step had none), ``goal_rgb``, ``goal_depth`` and the snapshots
-``snap_<k>_latents (D,Hm,Wm) float16`` / ``snap_<k>_counts (Hm,Wm) float32``.
+``heatmap (N,Hm,Wm) float16`` (NaN where a step had none), ``goal_rgb``, ``goal_depth``, the snapshots
+``snap_<k>_latents (D,Hm,Wm) float16`` / ``snap_<k>_counts (Hm,Wm) float32`` and the agent's occupancy maps
+``occ_<k> (R,C) uint8`` (resampled on the simulator's navigability grid; each distinct map once, records name theirs
+by index in ``meta``).
 """
 
 import io
@@ -87,6 +89,11 @@ class StepRecord:
     """Milliseconds per module this step (sim, agent, map, pca, ...)."""
     stop_prob: float | None = None
     """The agent's stopper probability, when it has one."""
+    occupancy: UInt8[np.ndarray, "R C"] | None = None
+    """The agent's occupancy map (UNSEEN 0 / FREE 1 / OCCUPIED 2) on the simulator's navigability grid (world frame);
+    records share one array while the agent's map is unchanged."""
+    agent_status: str | None = None
+    """The agent's mode and last-mile state ("explore", "last_mile · last mile: ok ...")."""
 
     def scalars(self) -> dict[str, Any]:
         """The JSON-able part of the record."""
@@ -94,7 +101,8 @@ class StepRecord:
         return {"step": self.step, "action": self.action, "gt_pose": pose(self.gt_pose),
                 "odom_pose": pose(self.odom_pose), "est_pose": pose(self.est_pose), "collided": self.collided,
                 "measures": self.measures, "plan": None if self.plan is None else self.plan.to_json(),
-                "snapshot": self.snapshot, "timings_ms": self.timings_ms, "stop_prob": self.stop_prob}
+                "snapshot": self.snapshot, "timings_ms": self.timings_ms, "stop_prob": self.stop_prob,
+                "agent_status": self.agent_status}
 
 
 @dataclass
@@ -114,9 +122,20 @@ class Recording:
         """The recording as one compressed ``.npz`` (layout in the module docstring)."""
         if not self.records:
             raise ValueError("nothing to export: the recording has no steps")
+        occ_index: dict[int, int] = {}
+        occ_arrays: list[np.ndarray] = []
+        scalars = []
+        for r in self.records:
+            s = r.scalars()
+            if r.occupancy is not None:
+                if id(r.occupancy) not in occ_index:
+                    occ_index[id(r.occupancy)] = len(occ_arrays)
+                    occ_arrays.append(r.occupancy)
+                s["occupancy"] = occ_index[id(r.occupancy)]
+            scalars.append(s)
         meta = {"format": RECORDING_FORMAT, "config": self.config,
                 "episode": None if self.episode is None else episode_to_dict(self.episode),
-                "T_world_map": self.T_world_map.as_array().tolist(), "records": [r.scalars() for r in self.records]}
+                "T_world_map": self.T_world_map.as_array().tolist(), "records": scalars}
         arrays: dict[str, np.ndarray] = {
             "meta": np.array(json.dumps(meta)),
             "rgb": np.stack([r.rgb for r in self.records]),
@@ -129,6 +148,8 @@ class Recording:
             arrays["goal_rgb"], arrays["goal_depth"] = self.goal_rgb, self.goal_depth.astype(np.float32)
         for k, (lat, cnt) in enumerate(self.snapshots):
             arrays[f"snap_{k}_latents"], arrays[f"snap_{k}_counts"] = lat.astype(np.float16), cnt
+        for k, occ in enumerate(occ_arrays):
+            arrays[f"occ_{k}"] = np.asarray(occ, np.uint8)
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)
         return buf.getvalue()
@@ -168,12 +189,14 @@ def _recording_from(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reco
     records = []
     for i, s in enumerate(meta["records"]):
         hm = arrays["heatmap"][i].astype(np.float32)
+        occ = s.get("occupancy")
         records.append(StepRecord(
             step=int(s["step"]), action=int(s["action"]), gt_pose=_pose(s["gt_pose"]), odom_pose=_pose(s["odom_pose"]),
             est_pose=_pose(s["est_pose"]), rgb=arrays["rgb"][i], depth=arrays["depth"][i].astype(np.float32),
             collided=bool(s["collided"]), measures=dict(s["measures"]), pca=arrays["pca"][i],
             heatmap=None if np.isnan(hm).all() else hm, plan=PlanView.from_json(s.get("plan")),
-            snapshot=s.get("snapshot"), timings_ms=dict(s.get("timings_ms") or {}), stop_prob=s.get("stop_prob")))
+            snapshot=s.get("snapshot"), timings_ms=dict(s.get("timings_ms") or {}), stop_prob=s.get("stop_prob"),
+            occupancy=None if occ is None else arrays[f"occ_{int(occ)}"], agent_status=s.get("agent_status")))
     n_snap = sum(1 for k in arrays if k.endswith("_latents"))
     snaps = [(arrays[f"snap_{k}_latents"], arrays[f"snap_{k}_counts"]) for k in range(n_snap)]
     ep = meta.get("episode")

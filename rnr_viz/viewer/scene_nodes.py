@@ -166,20 +166,33 @@ def draw_plan(
     server: viser.ViserServer, nodes_xz: np.ndarray | None, edges: np.ndarray | None, node_rgb: np.ndarray | None,
     chosen: int | None, path_xz: np.ndarray | None, floor_y: float, visible: bool,
 ) -> None:
-    """Draw the agent's graph (edges, nodes coloured by score, the chosen node) and planned path (world frame)."""
+    """Draw the agent's graph (edges, nodes coloured by score, the chosen node) and planned path (world frame);
+    parts that are missing are removed (a step without a plan shows none, not an older one)."""
     y = floor_y + 2 * PATH_LIFT
+    drawn: set[str] = set()
     if nodes_xz is not None and len(nodes_xz):
         p = np.column_stack([nodes_xz[:, 0], np.full(len(nodes_xz), y), nodes_xz[:, 1]]).astype(np.float32)
         colors = node_rgb if node_rgb is not None else np.tile(np.array([[200, 200, 200]], np.uint8), (len(p), 1))
         server.scene.add_point_cloud(f"{PLAN_GRAPH}/nodes", p, colors, point_size=0.12, point_shape="circle",
                                      visible=visible)
+        drawn.add(f"{PLAN_GRAPH}/nodes")
         if edges is not None and len(edges):
-            server.scene.add_line_segments(f"{PLAN_GRAPH}/edges", p[edges], colors=(150, 150, 150), thickness=2.0, thickness_units="screen",
-                                           visible=visible)
+            server.scene.add_line_segments(f"{PLAN_GRAPH}/edges", p[edges], colors=(150, 150, 150), thickness=2.0,
+                                           thickness_units="screen", visible=visible)
+            drawn.add(f"{PLAN_GRAPH}/edges")
         if chosen is not None and 0 <= chosen < len(p):
             server.scene.add_icosphere(f"{PLAN_GRAPH}/chosen", radius=0.12, color=GOAL_COLOR, position=p[chosen],
                                        visible=visible)
+            drawn.add(f"{PLAN_GRAPH}/chosen")
     if path_xz is not None and len(path_xz) >= 2:
         q = np.column_stack([path_xz[:, 0], np.full(len(path_xz), y), path_xz[:, 1]]).astype(np.float32)
-        server.scene.add_line_segments(PLAN_PATH, np.stack([q[:-1], q[1:]], 1), colors=GOAL_COLOR, thickness=4.0, thickness_units="screen",
-                                       visible=visible)
+        server.scene.add_line_segments(PLAN_PATH, np.stack([q[:-1], q[1:]], 1), colors=GOAL_COLOR, thickness=4.0,
+                                       thickness_units="screen", visible=visible)
+        drawn.add(PLAN_PATH)
+    for name in PLAN_NODES:
+        if name not in drawn:
+            server.scene.remove_by_name(name)
+
+
+PLAN_NODES: Final = (f"{PLAN_GRAPH}/nodes", f"{PLAN_GRAPH}/edges", f"{PLAN_GRAPH}/chosen", PLAN_PATH)
+"""Every scene node :func:`draw_plan` may add."""

@@ -3,8 +3,14 @@
 A :class:`Session` advances :func:`rnr_viz.tasks.runner.step_episode` one tick at a time (the loop is never
 re-implemented here, style anchor A7). Around each tick it dead-reckons the odometry pose, integrates the observation
 into the viewer's RNR-Map (:class:`~rnr_viz.viewer.mapping.MapPipeline`; skipped when the agent maps itself), reads
-the agent's view (graph, heatmap, tracked pose) and appends a :class:`~rnr_viz.viewer.records.StepRecord` to the
-:class:`~rnr_viz.viewer.records.Recording`. Not thread-safe: the app calls it under ``AppState.lock``.
+the agent's view (graph, heatmap, tracked pose, occupancy) and appends a :class:`~rnr_viz.viewer.records.StepRecord`
+to the :class:`~rnr_viz.viewer.records.Recording`. Not thread-safe: the app calls it under ``AppState.lock``.
+
+Pairing the agent's state with the records: at tick k the agent acts on observation k-1 and the simulator then yields
+observation k. The agent's estimated pose therefore belongs to record k-1 (which is updated with it); record k gets
+that estimate moved by observation k's odometry (the agent's own prior for its next step; F_track refines it one
+tick later, and the record is updated then). The map, heatmap and plan of record k are the agent's state after it
+chose action k.
 """
 
 import math
@@ -37,6 +43,12 @@ class SessionConfig:
     """Keep the full latent map every this many steps (and at the last step)."""
     seed: int = 0
     """Seed of stochastic agents and of random episodes."""
+    agent_weights: str | None = None
+    """RNR-Map autoencoder checkpoint for agents that map themselves (None: their default, rnr_viz/weights)."""
+
+
+LOOP_TIMINGS: tuple[str, ...] = ("agent_ms", "sim_ms", "map_ms", "pca_ms")
+"""The parts of one viewer tick that add up to it (the agent's own per-module timings are inside ``agent_ms``)."""
 
 
 class _TimedAgent:
@@ -108,6 +120,8 @@ class Session:
         self._timed: _TimedAgent | None = None
         self._loop: Iterator[LoopRecord] | None = None
         self._odom = Pose2D.identity()
+        self._occ_src: tuple[np.ndarray, np.ndarray] | None = None
+        """(the agent's last occupancy array, its resampling on the navigability grid)."""
         self.hz: dict[str, float] = {}
         self.scene_ref = ""
         """The scene file (stored in recordings so ``app.py --episode FILE`` reopens the same scene)."""
@@ -121,7 +135,7 @@ class Session:
             ValueError: for an agent that cannot be built, or a start pose that is not navigable.
         """
         name = agent_name or self.agent_name
-        agent = build_agent(name, self.sim, self.cfg.seed)
+        agent = build_agent(name, self.sim, self.cfg.seed, self.cfg.agent_weights)
         if start_pose is not None:
             episode = replace(episode, start=start_pose)
         obs = self.sim.reset(episode.start)  # step_episode resets again at its first tick: same pose, same view
@@ -132,12 +146,15 @@ class Session:
                                   self.cfg.max_steps)
         self.mapper.reset(episode.start, episode.floor_y)
         self._odom = episode.start
+        self._occ_src = None
         self.recording = Recording(config={"agent": name, "session": asdict(self.cfg), "noise": list(self.sim.noise),
                                            "scene": self.sim.mesh.name, "scene_path": self.scene_ref},
                                    episode=episode, goal_rgb=goal_rgb, goal_depth=goal_depth, T_world_map=episode.start)
         self.done = False
         init = {"distance_to_goal": self.sim.geodesic_distance(episode.start.xz, episode.goal.xz)}
-        return self._record(obs, -1, 0, init, {"sim_ms": 0.0})
+        rec = self._record(obs, -1, 0, init, {"sim_ms": 0.0})
+        self.hz = {}  # rates of this agent's ticks only (the reset record maps in the viewer, not in the agent)
+        return rec
 
     @property
     def step(self) -> int:
@@ -172,7 +189,7 @@ class Session:
         timings = {"agent_ms": 1e3 * self._timed.seconds, "sim_ms": 1e3 * (loop_s - self._timed.seconds)}
         if rec.action != Action.STOP:
             self._odom = self._odom.compose(Pose2D.from_odometry(*rec.obs.odometry))
-        out = self._record(rec.obs, int(rec.action), rec.step, rec.measures, timings, integrate=rec.action != Action.STOP)
+        out = self._record(rec.obs, int(rec.action), rec.step, rec.measures, timings, moved=rec.action != Action.STOP)
         if rec.done:
             self.done = True
             self.summary.add(rec.measures)
@@ -181,33 +198,60 @@ class Session:
     # ------------------------------------------------------------------------------------------------ recording
 
     def _record(self, obs: Observation, action: int, step: int, measures: dict[str, float],
-                timings: dict[str, float], integrate: bool = True) -> StepRecord:
+                timings: dict[str, float], moved: bool = True) -> StepRecord:
+        """Append the record of observation ``obs`` (``moved``: the action was not STOP, ``obs`` is new)."""
         assert self.recording is not None
         view = read_agent_view(self.agent, self.mapper.T_world_map)
         own_map = view is not None and view.latent_state is not None
+        est = None if view is None else self._pair_estimate(view.est_pose, obs, moved)
         t0 = time.perf_counter()
         if own_map:
-            self._adopt_agent_map(view.latent_state)
-        elif integrate:
+            self._adopt_agent_map(view.latent_state)  # its mapping time is the agent's "mapping"
+        elif moved:
             pose_src = self._odom if self.mapper.cfg.pose_source == "odometry" else obs.gt_pose
             self.mapper.integrate(obs.rgb, obs.depth, self.mapper.world_to_map(pose_src))
-        timings["map_ms"] = 1e3 * (time.perf_counter() - t0)
+            timings["map_ms"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         pca = self.mapper.pca_image()
         timings["pca_ms"] = 1e3 * (time.perf_counter() - t0)
         if view is not None and view.timings_ms:
-            timings |= {f"{k}_ms": v for k, v in view.timings_ms.items()}
+            timings |= {f"{k}_ms": v for k, v in view.timings_ms.items() if k != "total"}  # total = agent_ms
         snapshot = None
         if step % self.cfg.snapshot_every == 0 or self.done:
             snapshot = self._snapshot()
         rec = StepRecord(step=step, action=action, gt_pose=obs.gt_pose, odom_pose=self._odom,
-                         est_pose=None if view is None else view.est_pose, rgb=obs.rgb, depth=obs.depth.astype(np.float16),
+                         est_pose=est, rgb=obs.rgb, depth=obs.depth.astype(np.float16),
                          collided=bool(obs.collided), measures=dict(measures), pca=pca,
                          heatmap=None if view is None else view.heatmap, plan=None if view is None else view.plan,
-                         snapshot=snapshot, timings_ms=timings, stop_prob=None if view is None else view.stop_prob)
+                         snapshot=snapshot, timings_ms=timings, stop_prob=None if view is None else view.stop_prob,
+                         occupancy=self._occupancy(view), agent_status=None if view is None else view.status)
         self.recording.records.append(rec)
         self._update_hz(timings)
         return rec
+
+    def _pair_estimate(self, est: Pose2D | None, obs: Observation, moved: bool) -> Pose2D | None:
+        """The estimated pose for the new record; ``est`` (the agent's, for the previous observation) goes to the
+        previous record (see the module docstring)."""
+        assert self.recording is not None
+        recs = self.recording.records
+        if est is None or not recs:
+            return est
+        recs[-1] = replace(recs[-1], est_pose=est)
+        return est.compose(Pose2D.from_odometry(*obs.odometry)) if moved else est
+
+    def _occupancy(self, view) -> np.ndarray | None:
+        """The agent's occupancy on the simulator's navigability grid (resampled only when the agent's map changed)."""
+        if view is None or view.occupancy is None or view.occupancy_cell is None:
+            return None
+        if self._occ_src is not None and self._occ_src[0] is view.occupancy:
+            return self._occ_src[1]
+        from rnr_viz.viewer.panel_images import occupancy_on_grid
+
+        g = self.sim.nav_grid
+        grid = occupancy_on_grid(view.occupancy, view.occupancy_cell, self.mapper.T_world_map, g.navigable.shape,
+                                 g.origin_xz, g.res)
+        self._occ_src = (view.occupancy, grid)
+        return grid
 
     def finalize_snapshot(self) -> None:
         """Make sure the last record has a full-map snapshot (called before export)."""
@@ -233,8 +277,9 @@ class Session:
         self.mapper.frames += 1
 
     def _update_hz(self, timings: dict[str, float]) -> None:
-        """Exponential moving average of each module's rate, Hz."""
-        for k, ms in [*timings.items(), ("step_ms", sum(timings.values()))]:
+        """Exponential moving average of each module's rate, Hz (``step_ms``: the whole tick, :data:`LOOP_TIMINGS`)."""
+        step = sum(timings.get(k, 0.0) for k in LOOP_TIMINGS)
+        for k, ms in [*timings.items(), ("step_ms", step)]:
             if ms < 0.05:  # a module that did not run this step (STOP, agent-built map)
                 continue
             old = self.hz.get(k)

@@ -44,7 +44,8 @@ def viewer(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RnrVizApp]:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = RNRMap().eval()
-    cfg = AppConfig(port=0, seed=0, environment_map=False, episodes=tmp_path_factory.mktemp("ep") / "none.json.gz")
+    cfg = AppConfig(port=0, seed=0, agent="manual", environment_map=False,
+                    episodes=tmp_path_factory.mktemp("ep") / "none.json.gz")
     app = build_app(cfg, scene=make_box_room(), model=model, localizer=random_query_localizer(model))
     app.reset(START_POSE)
     yield app

@@ -26,7 +26,8 @@ def rnr_model() -> RNRMap:
 
 @pytest.fixture()
 def app(box_room: SceneMesh, rnr_model: RNRMap, tmp_path) -> Iterator[RnrVizApp]:
-    a = build_app(AppConfig(port=0, seed=0, episodes=tmp_path / "none.json.gz"), scene=box_room, model=rnr_model,
+    a = build_app(AppConfig(port=0, seed=0, agent="manual", episodes=tmp_path / "none.json.gz"),
+                  scene=box_room, model=rnr_model,
                   localizer=random_query_localizer(rnr_model))
     a.notifications = []  # type: ignore[attr-defined]
     original = a.notify

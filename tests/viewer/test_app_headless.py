@@ -243,7 +243,7 @@ def test_path_segments_cover_the_trajectory() -> None:
 def test_scene_file_is_loaded_and_missing_is_clear(box_room: SceneMesh, rnr_model, tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     path = save_scene_glb(box_room, tmp_path / "box.glb")
-    a = build_app(AppConfig(scene=path, port=0, episodes=tmp_path / "none.json.gz"), model=rnr_model)
+    a = build_app(AppConfig(scene=path, port=0, agent="manual", episodes=tmp_path / "none.json.gz"), model=rnr_model)
     try:
         assert a.state.scene.num_faces == box_room.num_faces and a.scene_key == "cli/box"
         a.act(Action.TURN_LEFT)
@@ -288,7 +288,7 @@ def test_scene_picker_switches_and_bad_scene_notifies(app: RnrVizApp, box_room: 
 
 def test_episode_flag_replays_in_the_recorded_scene(box_room: SceneMesh, rnr_model, tmp_path: Path) -> None:
     scene = save_scene_glb(box_room, tmp_path / "box.glb")
-    cfg = AppConfig(scene=scene, port=0, episodes=tmp_path / "none.json.gz")
+    cfg = AppConfig(scene=scene, port=0, agent="manual", episodes=tmp_path / "none.json.gz")
     a = build_app(cfg, model=rnr_model)
     try:
         a.reset(FREE_START)
@@ -297,7 +297,8 @@ def test_episode_flag_replays_in_the_recorded_scene(box_room: SceneMesh, rnr_mod
         rec_path = a.save_default(tmp_path / "rec.npz")
     finally:
         a.stop()
-    b = build_app(AppConfig(episode=rec_path, port=0, episodes=tmp_path / "none.json.gz"), model=rnr_model)
+    b = build_app(AppConfig(episode=rec_path, port=0, agent="manual", episodes=tmp_path / "none.json.gz"),
+                  model=rnr_model)
     try:
         assert b.scene_key == "cli/box" and b.state.view_index == 0
         assert len(b.state.session.recording.records) == 3 and b.state.session.done

@@ -11,6 +11,10 @@ import viser
 
 from rnr_viz.viewer.panel_images import PANEL_SIZE, upscale
 
+PLAN_LABEL = "Occupancy map (agent's: free light, occupied red, unseen grey), graph, node scores, chosen node, path"
+"""Label of the plan panel (without an agent occupancy map it shows the navigable area)."""
+PCA_LABEL = "Latent map (PCA of observed cells)"
+HEATMAP_LABEL = "Localization heatmap (argmax circled)"
 PANEL_WIDTH = 330
 """Width of the docked image panel, CSS pixels."""
 
@@ -74,10 +78,9 @@ def build_images_panel(server: viser.ViserServer) -> ImagesPanel:
         depth_pair = gui.add_image(blank(128, 260), label="Depth: observation | RNR-Map render", format="png")
         goal = gui.add_image(blank(128, 260), label="Goal image | query image", format="png")
     with panel.add_tab("Map", viser.Icon.MAP_2):
-        pca = gui.add_image(upscale(blank(), PANEL_SIZE), label="Latent map (PCA of observed cells)", format="png")
-        heatmap = gui.add_image(upscale(blank(), PANEL_SIZE), label="Localization heatmap (argmax circled)",
-                                format="png")
-        plan = gui.add_image(blank(256, 256), label="Plan: navigable area, graph, scores, path", format="png")
+        pca = gui.add_image(upscale(blank(), PANEL_SIZE), label=PCA_LABEL, format="png")
+        heatmap = gui.add_image(upscale(blank(), PANEL_SIZE), label=HEATMAP_LABEL, format="png")
+        plan = gui.add_image(blank(256, 256), label=PLAN_LABEL, format="png")
     with panel.add_tab("Query", viser.Icon.PHOTO):
         query = gui.add_image(upscale(blank(), 160), label="Query image", format="png")
         query_heatmap = gui.add_image(upscale(blank(), PANEL_SIZE), label="Query heatmap on the map", format="png")

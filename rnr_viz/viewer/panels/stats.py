@@ -36,21 +36,38 @@ def _fmt(v: float, unit: str = "", pct: bool = False) -> str:
     return f"{100 * v:.0f} %" if pct else f"{v:.2f}{unit}"
 
 
+LOOP_PARTS: tuple[str, ...] = ("agent", "sim", "map", "pca")
+"""Parts of the viewer's tick (the rest of the rates are the agent's own modules, inside "agent")."""
+
+
+def _rate(hz: float) -> str:
+    return ">1k" if hz >= 1000 else f"{hz:.0f}"
+
+
+def rates_markdown(hz: dict[str, float]) -> str:
+    """``loop X Hz`` plus the tick's parts and the agent's modules, each in Hz (EMA over the steps they ran)."""
+    rates = {k.removesuffix("_ms"): v for k, v in hz.items() if k != "step_ms"}
+    loop = " · ".join(f"{k} {_rate(rates[k])}" for k in LOOP_PARTS if k in rates)
+    modules = " · ".join(f"{k} {_rate(v)}" for k, v in sorted(rates.items()) if k not in LOOP_PARTS)
+    text = f"loop **{hz.get('step_ms', math.nan):.1f} Hz** ({loop})"
+    return text + (f"  \nagent modules (Hz): {modules}" if modules else "")
+
+
 def numbers_markdown(rec: StepRecord, summary: EpisodeSummary, hz: dict[str, float], done: bool, agent: str) -> str:
-    """The live numbers as a markdown table."""
+    """The live numbers as markdown lines."""
     m = rec.measures
     err_odo = math.dist(rec.odom_pose.xz, rec.gt_pose.xz)
     err_est = math.dist(rec.est_pose.xz, rec.gt_pose.xz) if rec.est_pose is not None else math.nan
-    rates = " · ".join(f"{k.removesuffix('_ms')} {v:.0f}" for k, v in sorted(hz.items()) if k != "step_ms")
     state = "done" if done else "running"
     stop = "" if rec.stop_prob is None else f" | stop p {rec.stop_prob:.2f}"
+    status = "" if rec.agent_status is None else f"  \nagent: {rec.agent_status}"
     return (
-        f"**{agent}** · step **{rec.step}** ({state}){stop}  \n"
+        f"**{agent}** · step **{rec.step}** ({state}){stop}{status}  \n"
         f"distance to goal **{_fmt(m.get('distance_to_goal', math.nan), ' m')}** · "
         f"odometry drift {_fmt(err_odo, ' m')} · tracking error {_fmt(err_est, ' m')}  \n"
         f"episodes {len(summary.rows)} · SR {_fmt(summary.mean('success_nrns'), pct=True)} · "
         f"SPL {_fmt(summary.mean('spl_nrns'), pct=True)}  \n"
-        f"loop **{hz.get('step_ms', math.nan):.1f} Hz** · modules (Hz): {rates}"
+        + rates_markdown(hz)
     )
 
 
