@@ -7,7 +7,7 @@ sits on the centre cell. Each map gets an observed-mask channel.
 
 Network (as the supplementary's diagram, with a smaller embedding for the CPU): a strided 3x3 conv stem per input
 (33 x 33 -> 17 x 17 tokens of ``embed_dim``; the paper attends over all 32 x 32 = 1024 latent codes), learned
-positional embeddings, one self-attention block per sequence (``nn.MultiheadAttention`` + residual + LayerNorm), a
+positional embeddings, one pre-norm self-attention block per sequence (LayerNorm + ``nn.MultiheadAttention`` + residual, MLP), a
 cross-attention block (crop tokens attend to target tokens), the tokens unflattened to the grid, four conv layers and
 a linear layer -> one logit of "within ``radius`` of the target".
 """
@@ -24,7 +24,7 @@ from torch import nn
 
 from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
 
-STOPPER_FORMAT = 1
+STOPPER_FORMAT = 2
 """Version of the checkpoint layout written by :func:`save_stopper`."""
 
 
@@ -86,18 +86,20 @@ def egocentric_crop(latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[tor
 
 
 class _Block(nn.Module):
-    """Attention + residual + LayerNorm, then a small MLP + residual + LayerNorm."""
+    """Pre-norm transformer block: x + Attn(LN(x), LN(ctx)), then x + MLP(LN(x)) (pre-norm trains from scratch
+    more readily than post-norm; measured on F_stop: post-norm sat at BCE ln 2 for hundreds of steps)."""
 
     def __init__(self, dim: int, heads: int) -> None:
         super().__init__()
         self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
-        self.n1, self.n2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.n1, self.n2, self.nc = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.GELU(), nn.Linear(2 * dim, dim))
 
     def forward(self, x: torch.Tensor, ctx: torch.Tensor | None = None) -> torch.Tensor:
-        kv = x if ctx is None else ctx
-        x = self.n1(x + self.attn(x, kv, kv, need_weights=False)[0])
-        return self.n2(x + self.mlp(x))
+        h = self.n1(x)
+        kv = h if ctx is None else self.nc(ctx)
+        x = x + self.attn(h, kv, kv, need_weights=False)[0]
+        return x + self.mlp(self.n2(x))
 
 
 class Stopper(nn.Module):
@@ -116,7 +118,7 @@ class Stopper(nn.Module):
         self.self_map, self.self_trg, self.cross = _Block(E, cfg.heads), _Block(E, cfg.heads), _Block(E, cfg.heads)
         C = cfg.conv_channels
         self.convs = nn.Sequential(
-            nn.Conv2d(E, C, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True),
+            nn.Conv2d(E + 1, C, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True),
             nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True))
         self.head = nn.Linear(C, 1)
 
@@ -136,7 +138,13 @@ class Stopper(nn.Module):
         xt = self.self_trg(self._tokens(self.stem_trg, self.pos_trg, q_lat, q_cnt))
         y = self.cross(xm, xt)
         B, T, E = y.shape
-        g = self.convs(y.transpose(1, 2).reshape(B, E, self.side, self.side))
+        # matching evidence attention cannot express (its weights sum to 1): each crop token's best cosine
+        # similarity to an observed target token
+        sim = F.normalize(xm, dim=-1) @ F.normalize(xt, dim=-1).transpose(1, 2)  # (B, Tm, Tt)
+        t_obs = F.max_pool2d((q_cnt > 0).to(sim.dtype)[:, None], 3, self.cfg.stem_stride, 1).flatten(1)  # (B, Tt)
+        best = sim.masked_fill(t_obs[:, None, :] < 0.5, -1.0).amax(-1)  # (B, Tm)
+        g = torch.cat([y.transpose(1, 2), best[:, None]], 1).reshape(B, E + 1, self.side, self.side)
+        g = self.convs(g)
         return self.head(g.mean((2, 3))).squeeze(-1)
 
     @torch.no_grad()

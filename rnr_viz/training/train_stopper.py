@@ -7,9 +7,15 @@ map input; the target is m_trg of one query frame of the same scene (any traject
 frames). Label 1 when the query camera is within ``radius`` (1 m, the success radius) of the agent, 0 when it is
 farther than ``neg_radius``; positives and negatives are balanced (half of the negatives "hard", within
 ``hard_neg_max``). Loss: binary cross-entropy. CLI: ``python -m rnr_viz.train stopper --steps N --out-dir runs/stopper``.
+
+Encoding the map frames is ~95 % of a sample's cost, so the samples are encoded once into a cache
+(``train_maps`` maps x ``queries_per_map`` queries, half precision, ``out_dir/cache_{train,val}.pt``: 2,000 maps =
+8,000 samples in ~9 min on one core) and training draws minibatches from it (0.16 s per step of 16 on one core,
+instead of 3.3 s when every step encoded its own frames).
 """
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,10 +39,18 @@ class StopperTrainConfig:
 
     seed: int = 0
     """Seeds torch and the sampler."""
-    steps: int = 600
-    """Optimiser steps (4.6 s/step measured with 1 thread on a loaded machine; see NAVIGATION.md)."""
-    batch: int = 16
+    steps: int = 3000
+    """Optimiser steps over the cached samples (the network alone: ~0.1 s/step at batch 32, 1 thread)."""
+    batch: int = 32
     """Samples per step."""
+    train_maps: int = 1200
+    """Training maps encoded once into the sample cache (``queries_per_map`` samples each)."""
+    val_maps: int = 64
+    """Validation maps (val split scenes), encoded once."""
+    queries_per_map: int = 4
+    """Queries per map, half positive (a map's encoding is the expensive part)."""
+    warmup: int = 100
+    """Linear learning-rate warm-up, steps (then cosine decay to 0)."""
     map_frames: int = 8
     """Frames embedded per map (the last is the agent's frame)."""
     window: int = 24
@@ -49,12 +63,10 @@ class StopperTrainConfig:
     """Adam learning rate."""
     val_every: int = 100
     """Validation period, steps."""
-    val_samples: int = 128
-    """Fixed validation samples (val split scenes)."""
     ckpt_every: int = 100
     """Checkpoint period, steps."""
     out_dir: str = "runs/stopper"
-    """Run directory (ckpt_latest.pt, stopper.pt, log.jsonl, loss_curve.png)."""
+    """Run directory (cache_{train,val}.pt, ckpt_latest.pt, stopper.pt, log.jsonl, loss_curve.png)."""
     resume: bool = True
     """Continue from ``out_dir/ckpt_latest.pt`` when it exists."""
     threads: int = 2
@@ -70,7 +82,7 @@ class StopperTrainConfig:
 
 
 class StopperSampler:
-    """Draws labelled (map frames, agent pose, query frame) samples from one split's cached trajectories."""
+    """Draws labelled (map frames, agent pose, query frames) groups from one split's cached trajectories."""
 
     def __init__(self, scenes: list[Trajectories], cfg: StopperTrainConfig) -> None:
         if not scenes:
@@ -78,8 +90,9 @@ class StopperSampler:
         self.scenes, self.cfg = scenes, cfg
         self.flat_xz = [s.pose[..., :2].reshape(-1, 2).astype(np.float64) for s in scenes]
 
-    def draw(self, rng: np.random.Generator, positive: bool) -> dict | None:
-        """One sample, or None when the drawn window has no query of the wanted class."""
+    def draw_group(self, rng: np.random.Generator, n_pos: int, n_neg: int) -> dict | None:
+        """One map (``map_frames`` frames of a trajectory window) with ``n_pos`` positive and ``n_neg`` negative
+        query frames, or None when the drawn window has too few queries of a class."""
         c = self.cfg
         k = int(rng.integers(len(self.scenes)))
         sc = self.scenes[k]
@@ -90,49 +103,87 @@ class StopperSampler:
         agent = sc.pose[t, e, :2].astype(np.float64)
         d = np.linalg.norm(self.flat_xz[k] - agent, axis=1)
         d[t * L + np.arange(max(0, e - c.window), min(L, e + c.window))] = np.nan  # no (near-)embedded frames
-        if positive:
-            ok = d < c.model.radius
-        elif rng.random() < 0.5:
-            ok = (d > c.neg_radius) & (d < c.hard_neg_max)
-        else:
-            ok = d > c.neg_radius
-        cand = np.flatnonzero(ok)
-        if len(cand) == 0:
+        pos = np.flatnonzero(d < c.model.radius)
+        hard = np.flatnonzero((d > c.neg_radius) & (d < c.hard_neg_max))
+        far = np.flatnonzero(d > c.neg_radius)
+        if len(pos) < n_pos or len(far) < n_neg:
             return None
-        q = int(rng.choice(cand))
+        qs = list(rng.choice(pos, n_pos, replace=False))
+        for j in range(n_neg):  # half of the negatives hard (when there are any)
+            pool = hard if (j % 2 == 0 and len(hard)) else far
+            qs.append(int(rng.choice(pool)))
+        qs = np.asarray(qs, dtype=np.int64)
         origin = Pose2D(*map(float, sc.pose[t, idx[0]]))
         rel = np.stack([Pose2D(*map(float, sc.pose[t, i])).relative_to(origin).as_array() for i in idx])
+        flat_rgb = sc.rgb.reshape(-1, *sc.rgb.shape[2:])
+        flat_depth = sc.depth.reshape(-1, *sc.depth.shape[2:])
         return {"rgb": np.asarray(sc.rgb[t, idx]), "depth": np.asarray(sc.depth[t, idx], np.float32), "pose": rel,
-                "q_rgb": np.asarray(sc.rgb.reshape(-1, *sc.rgb.shape[2:])[q]),
-                "q_depth": np.asarray(sc.depth.reshape(-1, *sc.depth.shape[2:])[q], np.float32),
-                "label": float(positive)}
+                "q_rgb": np.stack([np.asarray(flat_rgb[q]) for q in qs]),
+                "q_depth": np.stack([np.asarray(flat_depth[q], np.float32) for q in qs]),
+                "label": np.array([1.0] * n_pos + [0.0] * n_neg, np.float32), "dist": d[qs].astype(np.float32)}
 
-    def batch(self, n: int, rng: np.random.Generator) -> list[dict]:
+    def groups(self, n: int, rng: np.random.Generator, n_pos: int, n_neg: int) -> list[dict]:
         out: list[dict] = []
         while len(out) < n:
-            s = self.draw(rng, positive=len(out) % 2 == 0)
-            if s is not None:
-                out.append(s)
+            g = self.draw_group(rng, n_pos, n_neg)
+            if g is not None:
+                out.append(g)
         return out
 
 
-def encode_batch(ae: RNRMap, samples: list[dict], cells: int) -> tuple[torch.Tensor, ...]:
-    """Frozen encoder + F_map: egocentric crops, target maps and labels of a list of samples."""
+def encode_groups(ae: RNRMap, groups: list[dict], cells: int) -> dict[str, torch.Tensor]:
+    """Frozen encoder + F_map: per query, the egocentric crop of its group's map, its m_trg, label and distance."""
     from rnr_viz.model.query import embed_query
 
-    rgb = torch.from_numpy(np.stack([s["rgb"] for s in samples])).permute(0, 1, 4, 2, 3).float() / 255.0
-    depth = torch.from_numpy(np.stack([s["depth"] for s in samples]))
-    pose = torch.from_numpy(np.stack([s["pose"] for s in samples]).astype(np.float32))
+    rgb = torch.from_numpy(np.stack([g["rgb"] for g in groups])).permute(0, 1, 4, 2, 3).float() / 255.0
+    depth = torch.from_numpy(np.stack([g["depth"] for g in groups]))
+    pose = torch.from_numpy(np.stack([g["pose"] for g in groups]).astype(np.float32))
     K = Intrinsics.from_hfov(*rgb.shape[-2:])
     m = ae.cfg.map
+    nq = torch.tensor([len(g["label"]) for g in groups])
     with torch.no_grad():
         lat, cnt = ae.build_maps(rgb, depth, pose, K)
         c_lat, c_cnt = egocentric_crop(lat, cnt, pose[:, -1], cells, m.cell_size)
-        q_rgb = torch.from_numpy(np.stack([s["q_rgb"] for s in samples])).permute(0, 3, 1, 2).float() / 255.0
-        q_depth = torch.from_numpy(np.stack([s["q_depth"] for s in samples]))
+        q_rgb = torch.from_numpy(np.concatenate([g["q_rgb"] for g in groups])).permute(0, 3, 1, 2).float() / 255.0
+        q_depth = torch.from_numpy(np.concatenate([g["q_depth"] for g in groups]))
         q_lat, q_cnt = embed_query(ae.encode(q_rgb, q_depth), q_depth, K, cells, m.cell_size, m.max_depth)
-    y = torch.tensor([s["label"] for s in samples])
-    return c_lat, c_cnt, q_lat, q_cnt, y
+    return {"c_lat": c_lat.repeat_interleave(nq, 0), "c_cnt": c_cnt.repeat_interleave(nq, 0),
+            "q_lat": q_lat, "q_cnt": q_cnt,
+            "y": torch.from_numpy(np.concatenate([g["label"] for g in groups])),
+            "dist": torch.from_numpy(np.concatenate([g["dist"] for g in groups]))}
+
+
+def build_cache(ae: RNRMap, sampler: StopperSampler, n_maps: int, rng: np.random.Generator, cfg: StopperTrainConfig,
+                path: Path | None = None, desc: str = "cache") -> dict[str, torch.Tensor]:
+    """``n_maps`` encoded groups (``queries_per_map`` queries each, half positive), concatenated; half precision
+    latents. Loaded from ``path`` when it exists with the same settings, else built and saved there."""
+    key = {"n_maps": n_maps, "queries_per_map": cfg.queries_per_map, "map_frames": cfg.map_frames,
+           "window": cfg.window, "seed": cfg.seed, "cells": cfg.model.cells, "radius": cfg.model.radius,
+           "neg_radius": cfg.neg_radius, "hard_neg_max": cfg.hard_neg_max}
+    if path is not None and path.is_file():
+        saved = torch.load(path, map_location="cpu", weights_only=False)
+        if saved.get("key") == key:
+            return saved["data"]
+    n_pos = cfg.queries_per_map // 2
+    parts: list[dict[str, torch.Tensor]] = []
+    chunk = 8
+    with tqdm(total=n_maps, desc=desc) as bar:
+        for i in range(0, n_maps, chunk):
+            k = min(chunk, n_maps - i)
+            enc = encode_groups(ae, sampler.groups(k, rng, n_pos, cfg.queries_per_map - n_pos), cfg.model.cells)
+            parts.append({n: (v.half() if n.endswith("lat") else v) for n, v in enc.items()})
+            bar.update(k)
+    data = {n: torch.cat([p[n] for p in parts]) for n in parts[0]}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        torch.save({"key": key, "data": data}, path.with_suffix(".tmp"))
+        path.with_suffix(".tmp").replace(path)
+    return data
+
+
+def _take(data: dict[str, torch.Tensor], idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    return (data["c_lat"][idx].float(), data["c_cnt"][idx].float(), data["q_lat"][idx].float(),
+            data["q_cnt"][idx].float(), data["y"][idx])
 
 
 def _scenes(root: Path, split: str, limit: int) -> list[Trajectories]:
@@ -150,21 +201,17 @@ def load_autoencoder(path: str) -> RNRMap:
 
 
 @torch.no_grad()
-def validate(model: Stopper, val: list[tuple[torch.Tensor, ...]]) -> dict[str, float]:
-    """BCE, accuracy, precision and recall at 0.5 on the fixed validation batches."""
+def validate(model: Stopper, val: dict[str, torch.Tensor], batch: int = 64) -> dict[str, float]:
+    """BCE, accuracy, precision and recall at 0.5 on the cached validation samples."""
     model.eval()
-    losses, tp, fp, fn, correct, n = [], 0, 0, 0, 0, 0
-    for c_lat, c_cnt, q_lat, q_cnt, y in val:
-        logit = model(c_lat, c_cnt, q_lat, q_cnt)
-        losses.append(float(F.binary_cross_entropy_with_logits(logit, y)))
-        pred = logit > 0
-        tp += int((pred & (y > 0.5)).sum())
-        fp += int((pred & (y < 0.5)).sum())
-        fn += int((~pred & (y > 0.5)).sum())
-        correct += int((pred == (y > 0.5)).sum())
-        n += len(y)
+    logits = torch.cat([model(*_take(val, torch.arange(i, min(i + batch, len(val["y"]))))[:4])
+                        for i in range(0, len(val["y"]), batch)])
     model.train()
-    return {"val_bce": float(np.mean(losses)), "val_acc": correct / n, "val_precision": tp / max(1, tp + fp),
+    y = val["y"] > 0.5
+    pred = logits > 0
+    tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
+    return {"val_bce": float(F.binary_cross_entropy_with_logits(logits, y.float())),
+            "val_acc": float((pred == y).float().mean()), "val_precision": tp / max(1, tp + fp),
             "val_recall": tp / max(1, tp + fn)}
 
 
@@ -179,17 +226,21 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
     root = Path(cfg.data_root)
     train_sampler = train_sampler or StopperSampler(_scenes(root, "train", cfg.max_scenes), cfg)
     val_sampler = val_sampler or StopperSampler(_scenes(root, "val", cfg.max_scenes), cfg)
-    val_rng = np.random.default_rng(cfg.seed + 1_000_003)
-    val = [encode_batch(ae, val_sampler.batch(min(cfg.batch, cfg.val_samples), val_rng), cfg.model.cells)
-           for _ in range(max(1, cfg.val_samples // cfg.batch))] if cfg.val_every else []
+    data = build_cache(ae, train_sampler, cfg.train_maps, np.random.default_rng(cfg.seed), cfg,
+                       out / "cache_train.pt", "encode train maps")
+    val = build_cache(ae, val_sampler, cfg.val_maps, np.random.default_rng(cfg.seed + 1_000_003), cfg,
+                      out / "cache_val.pt", "encode val maps") if cfg.val_every else None
     model = Stopper(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: min(1.0, (i + 1) / max(1, cfg.warmup)) * 0.5 * (
+        1 + math.cos(math.pi * min(1.0, i / max(1, cfg.steps)))))
     ckpt = out / "ckpt_latest.pt"
     step = 0
     if cfg.resume and ckpt.is_file():
         p = torch.load(ckpt, map_location="cpu", weights_only=True)
         model.load_state_dict(p["model"])
         opt.load_state_dict(p["optimizer"])
+        sched.load_state_dict(p["scheduler"])
         rng.bit_generator.state = json.loads(p["np_rng"])
         step = int(p["step"])
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
@@ -197,26 +248,29 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
     t0, s0 = time.perf_counter(), step
     with open(out / "log.jsonl", "a") as log, tqdm(total=cfg.steps, initial=step, desc="stopper") as bar:
         while step < cfg.steps:
-            c_lat, c_cnt, q_lat, q_cnt, y = encode_batch(ae, train_sampler.batch(cfg.batch, rng), cfg.model.cells)
+            idx = torch.from_numpy(rng.choice(len(data["y"]), cfg.batch, replace=False))
+            c_lat, c_cnt, q_lat, q_cnt, y = _take(data, idx)
             logit = model(c_lat, c_cnt, q_lat, q_cnt)
             loss = F.binary_cross_entropy_with_logits(logit, y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            sched.step()
             step += 1
             bar.update(1)
             acc = float(((logit > 0) == (y > 0.5)).float().mean())
             sec = (time.perf_counter() - t0) / (step - s0)
-            metrics = {"loss": float(loss), "acc": acc}
+            metrics = {"loss": float(loss.detach()), "acc": acc}
             log.write(json.dumps({"step": step, **metrics, "s_per_step": sec, "time": time.time()}) + "\n")
             bar.set_postfix(loss=f"{float(loss):.3f}", s_step=f"{sec:.2f}")
-            if cfg.val_every and (step % cfg.val_every == 0 or step == cfg.steps):
+            if val is not None and (step % cfg.val_every == 0 or step == cfg.steps):
                 metrics = {**metrics, **validate(model, val)}
                 log.write(json.dumps({"step": step, **metrics}) + "\n")
                 bar.write(f"step {step}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
             if step % cfg.ckpt_every == 0 or step == cfg.steps:
                 log.flush()
-                torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(),
+                            "scheduler": sched.state_dict(), "step": step,
                             "np_rng": json.dumps(rng.bit_generator.state)}, ckpt.with_suffix(".tmp"))
                 ckpt.with_suffix(".tmp").replace(ckpt)
                 save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})

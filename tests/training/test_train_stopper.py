@@ -1,0 +1,92 @@
+"""F_stop training: the sampler's labels, the encoded sample cache (built once, reused), and the CLI end to end
+(checkpoint, log, curve, resume) on box-room trajectories."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
+from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
+from rnr_viz.model.stopper import StopperConfig, load_stopper
+from rnr_viz.scene.renderer import Renderer
+from rnr_viz.train import main as train_main
+from rnr_viz.training.common import random_walk
+from rnr_viz.training.data import Trajectories, save_trajectories
+from rnr_viz.training.train_stopper import StopperSampler, StopperTrainConfig, build_cache
+
+
+def _trajectories(box_room, n: int = 3, steps: int = 24) -> Trajectories:
+    """Random walks in the box room rendered at 32 x 32."""
+    r = Renderer(box_room, Intrinsics.from_hfov(32, 32))
+    rng = np.random.default_rng(0)
+    lo, hi = box_room.bounds()
+    free = lambda x, z: lo[0] + 0.5 < x < hi[0] - 0.5 and lo[2] + 0.5 < z < hi[2] - 0.5  # noqa: E731
+    rgb, depth, pose = [], [], []
+    for _ in range(n):
+        start = Pose2D(float((lo[0] + hi[0]) / 2), float((lo[2] + hi[2]) / 2), float(rng.uniform(-3, 3)))
+        poses = random_walk(rng, steps, free, start)
+        outs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
+        rgb.append(np.stack([o.rgb for o in outs]))
+        depth.append(np.stack([o.depth for o in outs]))
+        pose.append(np.stack([p.as_array() for p in poses]))
+    return Trajectories(np.stack(rgb), np.stack(depth).astype(np.float16), np.stack(pose).astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def tiny_model() -> RNRMap:
+    torch.manual_seed(0)
+    return RNRMap(RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))).eval()
+
+
+def _cfg(**kw) -> StopperTrainConfig:
+    return StopperTrainConfig(map_frames=4, window=8, neg_radius=0.6, hard_neg_max=1.0,
+                              model=StopperConfig(cells=9, radius=0.3), **kw)
+
+
+def test_sampler_labels_by_distance(box_room):
+    traj = _trajectories(box_room, n=3, steps=24)
+    cfg = _cfg()
+    s = StopperSampler([traj], cfg)
+    groups = s.groups(6, np.random.default_rng(0), n_pos=2, n_neg=2)
+    for g in groups:
+        assert g["rgb"].shape[0] == 4 and g["q_rgb"].shape[0] == 4
+        assert (g["dist"][g["label"] > 0.5] < 0.3).all() and (g["dist"][g["label"] < 0.5] > 0.6).all()
+        assert np.allclose(g["pose"][0], 0.0, atol=1e-6)  # the map is anchored at the window's first frame
+
+
+def test_cache_built_once_and_reused(tmp_path, box_room, tiny_model):
+    traj = _trajectories(box_room, n=3, steps=24)
+    cfg = _cfg()
+    s = StopperSampler([traj], cfg)
+    path = tmp_path / "cache.pt"
+    a = build_cache(tiny_model, s, 3, np.random.default_rng(0), cfg, path)
+    assert a["c_lat"].shape == (12, 32, 9, 9) and a["c_lat"].dtype == torch.float16 and a["y"].sum() == 6
+    mtime = path.stat().st_mtime_ns
+    b = build_cache(tiny_model, s, 3, np.random.default_rng(99), cfg, path)  # same key: loaded, not rebuilt
+    assert path.stat().st_mtime_ns == mtime and torch.equal(a["q_lat"], b["q_lat"])
+
+
+def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model):
+    traj = _trajectories(box_room, n=3, steps=24)
+    for split, seed in (("train", 1000), ("val", 2000)):
+        save_trajectories(traj, tmp_path / "data" / split / f"apt_{seed}", {})
+    ae = save_checkpoint(tiny_model, tmp_path / "ae.pt")
+    out = tmp_path / "run"
+    args = ["stopper", "--steps", "2", "--batch", "4", "--train-maps", "2", "--val-maps", "1", "--val-every", "2",
+            "--ckpt-every", "1", "--map-frames", "4", "--window", "8", "--neg-radius", "0.6", "--hard-neg-max", "1.0",
+            "--model.cells", "9", "--model.radius", "0.3", "--model.embed-dim", "16", "--model.conv-channels", "8",
+            "--weights", str(ae), "--data-root", str(tmp_path / "data"), "--out-dir", str(out), "--threads", "1"]
+    assert train_main(args) == 0
+    for name in ("ckpt_latest.pt", "stopper.pt", "log.jsonl", "loss_curve.png", "config.json", "cache_train.pt"):
+        assert (out / name).is_file(), name
+    assert load_stopper(out / "stopper.pt").cfg.cells == 9
+    recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
+    assert any("val_acc" in r for r in recs)
+    args[args.index("--steps") + 1] = "3"
+    assert train_main(args) == 0
+    recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in recs if "val_acc" not in r] == [1, 2, 3]  # resumed from step 2
