@@ -1,4 +1,4 @@
-"""Benchmark of the viser app's loop: ``python -m rnr_viz.bench app [--steps 100] [--agent oracle] [--scene PATH]``.
+"""Benchmark of the viser app's loop: ``python -m rnr_viz.bench app [--steps 100] [--agent rnr] [--scene PATH]``.
 
 Builds the full app headless (server on a free port, no browser), starts the first test episode of the scene and
 ticks the agent through the app's own ``step_once`` (shared loop + RNR-Map integration + PCA + every panel and 3-D
@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=100, help="agent steps to time")
-    p.add_argument("--agent", default="oracle")
+    p.add_argument("--agent", default="rnr", help="agent name (rnr: the RNR-Map agent with shipped weights)")
     p.add_argument("--scene", type=Path, default=REPO / "cache" / "scenes" / "test" / "apt_3000.glb")
     p.add_argument("--weights", type=Path, default=None, help="RNR-Map checkpoint (default: the app's search)")
     p.add_argument("--out", type=Path, default=None, help="results folder (default benchmarks/results)")
