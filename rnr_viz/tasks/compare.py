@@ -1,0 +1,84 @@
+"""Side-by-side comparison of evaluated agents on the episodes they share (the paper's ablation / baseline table).
+
+``python -m rnr_viz.tasks.compare NAME=PATH.episodes.jsonl [NAME=PATH ...] [--out FILE.md]``
+
+Each run's per-episode rows (written by ``python -m rnr_viz.eval``) are restricted to the episode ids present in
+**every** run, so the rows compare the same episodes; per path type (straight / curved / overall): n, SR with its 95 %
+Wilson interval and SPL, under the NRNS and the Habitat rule, and for each run after the first the paired
+difference in SR to the first run.
+"""
+
+import argparse
+import math
+from pathlib import Path
+
+from rnr_viz.tasks.episodes import PATH_TYPES
+from rnr_viz.tasks.runner import EpisodeResult, evaluate, format_table
+
+
+def load_rows(path: Path) -> list[EpisodeResult]:
+    """Rows of one run (last row wins per episode id)."""
+    from rnr_viz.eval import read_results_jsonl
+
+    rows = {r.episode_id: r for r in read_results_jsonl(Path(path))}
+    if not rows:
+        raise ValueError(f"no episode rows in {path}")
+    return list(rows.values())
+
+
+def common(runs: dict[str, list[EpisodeResult]]) -> dict[str, list[EpisodeResult]]:
+    """Each run restricted to the episode ids every run has (sorted by id)."""
+    ids = set.intersection(*({r.episode_id for r in rows} for rows in runs.values()))
+    if not ids:
+        raise ValueError("the runs share no episode")
+    return {k: sorted((r for r in rows if r.episode_id in ids), key=lambda r: r.episode_id) for k, rows in runs.items()}
+
+
+def _pct(x: float) -> str:
+    return "-" if math.isnan(x) else f"{100 * x:.1f}"
+
+
+def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
+    """One row per (run, path type): SR [95 % CI] / SPL for both rules, and the SR difference to the first run."""
+    shared = common(runs)
+    base_name = next(iter(shared))
+    base = evaluate(shared[base_name])
+    rows = []
+    for name, res in shared.items():
+        s_all = evaluate(res)
+        for group in [f"{p}_overall" for p in PATH_TYPES] + ["overall"]:
+            s = s_all[group]
+            row = {"agent": name, "episodes": group.replace("_overall", ""), "n": int(s["n"])}
+            for rule in ("nrns", "habitat"):
+                row[f"SR {rule} [95% CI]"] = (f"{_pct(s[f'sr_{rule}'])} [{_pct(s[f'sr_{rule}_lo'])}, "
+                                              f"{_pct(s[f'sr_{rule}_hi'])}]")
+                row[f"SPL {rule}"] = _pct(s[f"spl_{rule}"])
+            d = s["sr_habitat"] - base[group]["sr_habitat"]
+            row[f"dSR habitat vs {base_name}"] = "-" if name == base_name else f"{100 * d:+.1f}"
+            rows.append(row)
+    return format_table(rows)
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser(prog="python -m rnr_viz.tasks.compare", description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="NAME=PATH of a per-episode JSONL (the first is the reference)")
+    ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown) here")
+    a = ap.parse_args(argv)
+    runs: dict[str, list[EpisodeResult]] = {}
+    for spec in a.runs:
+        if "=" not in spec:
+            raise SystemExit(f"error: expected NAME=PATH, got {spec!r}")
+        name, path = spec.split("=", 1)
+        if not Path(path).is_file():
+            raise SystemExit(f"error: {path} not found")
+        runs[name] = load_rows(Path(path))
+    table = comparison_table(runs)
+    print(table)
+    if a.out is not None:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(table + "\n")
+    return table
+
+
+if __name__ == "__main__":
+    main()

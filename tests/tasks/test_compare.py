@@ -1,0 +1,40 @@
+"""Agent comparison on shared episodes: intersection, per-path-type SR and the paired difference."""
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import pytest
+
+from rnr_viz.tasks.compare import common, comparison_table, main
+from rnr_viz.tasks.runner import EpisodeResult
+
+
+def _row(eid: str, path_type: str, ok: float) -> EpisodeResult:
+    return EpisodeResult(eid, "s.glb", f"{path_type}_easy", path_type, "easy", ok, ok, ok * 0.5, ok * 0.5, 0.5,
+                         0.2, 0.2, 3.0, 2.0, 50, True, 1.0)
+
+
+def _write(path: Path, rows: list[EpisodeResult]) -> Path:
+    path.write_text("".join(json.dumps(asdict(r)) + "\n" for r in rows))
+    return path
+
+
+def test_common_and_table(tmp_path: Path) -> None:
+    a = [_row("e1", "straight", 1), _row("e2", "curved", 1), _row("e3", "curved", 0), _row("e4", "curved", 1)]
+    b = [_row("e1", "straight", 0), _row("e2", "curved", 1), _row("e3", "curved", 0)]  # no e4
+    shared = common({"a": a, "b": b})
+    assert [r.episode_id for r in shared["a"]] == ["e1", "e2", "e3"]
+    table = comparison_table({"a": a, "b": b})
+    lines = [l for l in table.splitlines() if l.startswith("| b ")]
+    overall = next(l for l in lines if "| overall " in l)
+    assert "33.3 [" in overall and "-33.3" in overall  # b: 1 of 3; a on the same 3: 2 of 3
+    curved = next(l for l in lines if "| curved " in l)
+    assert "50.0 [" in curved and "+0.0" in curved
+    pa, pb = _write(tmp_path / "a.jsonl", a), _write(tmp_path / "b.jsonl", b)
+    out = tmp_path / "t.md"
+    assert main([f"a={pa}", f"b={pb}", "--out", str(out)]) == out.read_text().strip()
+    with pytest.raises(ValueError, match="share no episode"):
+        common({"a": a[:1], "b": b[1:]})
+    with pytest.raises(SystemExit):
+        main(["nonsense"])
