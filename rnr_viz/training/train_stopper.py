@@ -262,7 +262,7 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
             sec = (time.perf_counter() - t0) / (step - s0)
             metrics = {"loss": float(loss.detach()), "acc": acc}
             log.write(json.dumps({"step": step, **metrics, "s_per_step": sec, "time": time.time()}) + "\n")
-            bar.set_postfix(loss=f"{float(loss):.3f}", s_step=f"{sec:.2f}")
+            bar.set_postfix(loss=f"{float(loss.detach()):.3f}", s_step=f"{sec:.2f}")
             if val is not None and (step % cfg.val_every == 0 or step == cfg.steps):
                 metrics = {**metrics, **validate(model, val)}
                 log.write(json.dumps({"step": step, **metrics}) + "\n")
