@@ -7,33 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
 from rnr_viz.model.localizer import load_localizer
 from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
-from rnr_viz.scene.renderer import Renderer
 from rnr_viz.train import main as train_main
-from rnr_viz.training.common import random_walk
-from rnr_viz.training.data import Trajectories, save_trajectories
+from rnr_viz.training.data import save_trajectories
 from rnr_viz.training.loc_data import LocDataConfig, LocSampler
-
-
-def _trajectories(box_room, n: int = 2, steps: int = 24) -> Trajectories:
-    K = Intrinsics.from_hfov(32, 32)
-    r = Renderer(box_room, K)
-    rng = np.random.default_rng(0)
-    lo, hi = box_room.bounds()
-    free = lambda x, z: lo[0] + 0.5 < x < hi[0] - 0.5 and lo[2] + 0.5 < z < hi[2] - 0.5  # noqa: E731
-    rgb, depth, pose = [], [], []
-    for _ in range(n):
-        start = Pose2D(float((lo[0] + hi[0]) / 2), float((lo[2] + hi[2]) / 2), float(rng.uniform(-3, 3)))
-        poses = random_walk(rng, steps, free, start)
-        outs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
-        rgb.append(np.stack([o.rgb for o in outs]))
-        depth.append(np.stack([o.depth for o in outs]))
-        pose.append(np.stack([p.as_array() for p in poses]))
-    return Trajectories(np.stack(rgb), np.stack(depth).astype(np.float16), np.stack(pose).astype(np.float32))
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +22,8 @@ def tiny_model() -> RNRMap:
 
 
 @pytest.mark.parametrize("variant", ["loc", "nav"])
-def test_sampler_targets(box_room, tiny_model, variant):
-    traj = _trajectories(box_room)
+def test_sampler_targets(box_room, tiny_model, variant, make_trajectories):
+    traj = make_trajectories()
     s = LocSampler([traj], tiny_model, LocDataConfig(variant=variant, queries_per_map=6, nav_min_dist=0.2))
     b = s.sample(2, np.random.default_rng(1))
     assert b.map_lat.shape[0] == 2 and b.q_lat.shape[0] == 12 and b.map_idx.tolist() == [0] * 6 + [1] * 6
@@ -60,8 +39,8 @@ def test_sampler_targets(box_room, tiny_model, variant):
     assert float(b.yaw.abs().max()) <= math.pi + 1e-6
 
 
-def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model):
-    traj = _trajectories(box_room)
+def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model, make_trajectories):
+    traj = make_trajectories()
     for split, seed in (("train", 1000), ("val", 2000)):
         save_trajectories(traj, tmp_path / "data" / split / f"apt_{seed}", {})
     ae = save_checkpoint(tiny_model, tmp_path / "ae.pt")

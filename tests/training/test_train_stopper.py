@@ -7,33 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
 from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
 from rnr_viz.model.stopper import StopperConfig, load_stopper
-from rnr_viz.scene.renderer import Renderer
 from rnr_viz.train import main as train_main
-from rnr_viz.training.common import random_walk
-from rnr_viz.training.data import Trajectories, save_trajectories
+from rnr_viz.training.data import save_trajectories
 from rnr_viz.training.train_stopper import StopperSampler, StopperTrainConfig, build_cache
-
-
-def _trajectories(box_room, n: int = 3, steps: int = 24) -> Trajectories:
-    """Random walks in the box room rendered at 32 x 32."""
-    r = Renderer(box_room, Intrinsics.from_hfov(32, 32))
-    rng = np.random.default_rng(0)
-    lo, hi = box_room.bounds()
-    free = lambda x, z: lo[0] + 0.5 < x < hi[0] - 0.5 and lo[2] + 0.5 < z < hi[2] - 0.5  # noqa: E731
-    rgb, depth, pose = [], [], []
-    for _ in range(n):
-        start = Pose2D(float((lo[0] + hi[0]) / 2), float((lo[2] + hi[2]) / 2), float(rng.uniform(-3, 3)))
-        poses = random_walk(rng, steps, free, start)
-        outs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
-        rgb.append(np.stack([o.rgb for o in outs]))
-        depth.append(np.stack([o.depth for o in outs]))
-        pose.append(np.stack([p.as_array() for p in poses]))
-    return Trajectories(np.stack(rgb), np.stack(depth).astype(np.float16), np.stack(pose).astype(np.float32))
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +26,8 @@ def _cfg(**kw) -> StopperTrainConfig:
                               model=StopperConfig(cells=9, radius=0.3), **kw)
 
 
-def test_sampler_labels_by_distance(box_room):
-    traj = _trajectories(box_room, n=3, steps=24)
+def test_sampler_labels_by_distance(box_room, make_trajectories):
+    traj = make_trajectories(3, 24)
     cfg = _cfg()
     s = StopperSampler([traj], cfg)
     groups = s.groups(6, np.random.default_rng(0), n_pos=2, n_neg=2)
@@ -58,8 +37,8 @@ def test_sampler_labels_by_distance(box_room):
         assert np.allclose(g["pose"][0], 0.0, atol=1e-6)  # the map is anchored at the window's first frame
 
 
-def test_cache_built_once_and_reused(tmp_path, box_room, tiny_model):
-    traj = _trajectories(box_room, n=3, steps=24)
+def test_cache_built_once_and_reused(tmp_path, box_room, tiny_model, make_trajectories):
+    traj = make_trajectories(3, 24)
     cfg = _cfg()
     s = StopperSampler([traj], cfg)
     path = tmp_path / "cache.pt"
@@ -70,8 +49,8 @@ def test_cache_built_once_and_reused(tmp_path, box_room, tiny_model):
     assert path.stat().st_mtime_ns == mtime and torch.equal(a["q_lat"], b["q_lat"])
 
 
-def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model):
-    traj = _trajectories(box_room, n=3, steps=24)
+def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model, make_trajectories):
+    traj = make_trajectories(3, 24)
     for split, seed in (("train", 1000), ("val", 2000)):
         save_trajectories(traj, tmp_path / "data" / split / f"apt_{seed}", {})
     ae = save_checkpoint(tiny_model, tmp_path / "ae.pt")

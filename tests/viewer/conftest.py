@@ -24,11 +24,8 @@ def rnr_model() -> RNRMap:
     return RNRMap().eval()
 
 
-@pytest.fixture()
-def app(box_room: SceneMesh, rnr_model: RNRMap, tmp_path) -> Iterator[RnrVizApp]:
-    a = build_app(AppConfig(port=0, seed=0, agent="manual", episodes=tmp_path / "none.json.gz"),
-                  scene=box_room, model=rnr_model,
-                  localizer=random_query_localizer(rnr_model))
+def record_notifications(a: RnrVizApp) -> RnrVizApp:
+    """Keep every notification the app sends in ``a.notifications`` as (title, body, color), still sending it."""
     a.notifications = []  # type: ignore[attr-defined]
     original = a.notify
 
@@ -37,6 +34,15 @@ def app(box_room: SceneMesh, rnr_model: RNRMap, tmp_path) -> Iterator[RnrVizApp]
         original(client, title, body, color)
 
     a.notify = record  # type: ignore[method-assign]
+    return a
+
+
+@pytest.fixture()
+def app(box_room: SceneMesh, rnr_model: RNRMap, tmp_path) -> Iterator[RnrVizApp]:
+    a = build_app(AppConfig(port=0, seed=0, agent="manual", episodes=tmp_path / "none.json.gz"),
+                  scene=box_room, model=rnr_model,
+                  localizer=random_query_localizer(rnr_model))
+    record_notifications(a)
     a.reset(FREE_START)
     yield a
     a.stop()

@@ -13,7 +13,7 @@ from rnr_viz.viewer.app import DEFAULT_SCENE, AppConfig, build_app
 from rnr_viz.viewer.controller import RnrVizApp
 from rnr_viz.viewer.panel_images import OCC_FREE, OCC_OCCUPIED
 
-from conftest import click
+from conftest import click, record_notifications
 
 STEPS = 42
 """The agent spins for 36 steps (a look-around), then builds its graph and plans: 42 steps show everything."""
@@ -24,14 +24,7 @@ SPIN_STEP = 10
 @pytest.fixture(scope="module")
 def real_app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RnrVizApp]:
     a = build_app(AppConfig(port=0, seed=0, agent="rnr", episodes=tmp_path_factory.mktemp("ep") / "none.json.gz"))
-    a.notifications = []  # type: ignore[attr-defined]
-    original = a.notify
-
-    def record(client, title, body, color="red"):
-        a.notifications.append((title, body, color))  # type: ignore[attr-defined]
-        original(client, title, body, color)
-
-    a.notify = record  # type: ignore[method-assign]
+    record_notifications(a)
     for _ in range(STEPS):
         a.step_once()
     yield a
