@@ -18,13 +18,14 @@ from typing import Literal
 import numpy as np
 import torch
 
-from rnr_viz.conventions import FORWARD_STEP
+from rnr_viz.conventions import FORWARD_STEP, TURN_ANGLE
 from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.exploration import ExplorationConfig, exploration_scores, latent_scores, select_node
 from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
-from rnr_viz.navigation.last_mile import GoalMatcher, LastMileConfig, goal_in_map
+from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, VoteConfig, goal_in_map,
+                                         goal_yaw_in_map)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
 from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
                                       to_tensors)
@@ -43,6 +44,7 @@ class NavAgentConfig:
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     last_mile: LastMileConfig = field(default_factory=LastMileConfig)
+    vote: VoteConfig = field(default_factory=VoteConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
     explorer: Literal["graph", "frontier"] = "graph"
     """Exploration target: RNR-Map's graph nodes, or the frontier baseline."""
@@ -65,6 +67,17 @@ class NavAgentConfig:
     """STOP when the estimated distance to the last-mile goal is below this, metres."""
     stop_radius_blocked: float = 0.8
     """... or below this when the goal cannot be approached further (unreachable / repeated collisions), metres."""
+    verify_stop: bool = True
+    """Our addition: STOP only on a match made at this very step that puts the goal within ``verify_distance``; when
+    there is none, turn to the estimated goal heading and look; still none: the estimate is rejected (a wrong PnP
+    solution on repeated textures, the cause of most false STOPs), exploration resumes and estimates within
+    ``reject_radius`` of it are ignored from then on."""
+    verify_distance: float = 1.0
+    """Largest estimated goal distance of the verifying match, metres."""
+    verify_budget: int = 20
+    """Steps allowed for turning and looking before the estimate is rejected."""
+    reject_radius: float = 1.0
+    """Estimates this close to a rejected one are ignored, metres."""
     lastmile_patience: int = 5
     """Consecutive matcher failures that end the last mile (when farther than ``lastmile_keep_radius``)."""
     lastmile_keep_radius: float = 1.5
@@ -110,6 +123,11 @@ class RNRNavAgent:
         self.K = Intrinsics.from_hfov(*goal_rgb.shape[:2])
         self.query: QueryMap = build_query(self.model, goal_rgb, goal_depth, self.K)
         self.matcher = GoalMatcher(goal_rgb, self.K, self.cfg.last_mile, goal_depth)
+        self.voter = GoalVoter(self.cfg.vote)
+        self.goal_yaw: float | None = None
+        self.last_ok_step, self.last_ok_distance = -1, float("inf")
+        self.verify_steps = 0
+        self.rejected: list[np.ndarray] = []
         self.map_state = self.model.new_map()
         self.occ = OccupancyMap(self.cfg.occupancy)
         key = episode.episode_id.encode() if episode is not None else b""
@@ -179,8 +197,10 @@ class RNRNavAgent:
 
     def _decide(self, obs: Observation, tm: dict) -> Action:
         if self._stopper_and_last_mile(obs, tm):
-            self.view.mode = "stop"
-            return Action.STOP
+            if self.fstop_run >= self.cfg.fstop_stop_steps:  # F_stop alone decided (our optional rule)
+                self.view.mode = "stop"
+                return Action.STOP
+            return self._stop_or_verify()
         if self.goal_est is not None and self.view.mode == "spin":
             self.queue = []  # the goal was recognised during the look-around
         if self.queue:
@@ -233,10 +253,7 @@ class RNRNavAgent:
         res = self.matcher.estimate(obs.rgb, obs.depth)
         tm["last_mile"] = (time.perf_counter() - t0) * 1e3
         if res.ok:
-            self.goal_est = goal_in_map(res, self.pose)
-            self.lm_failures = 0
-            self.view.last_mile = f"ok: {res.inliers} inliers, {res.distance:.2f} m"
-            self.plan_cache = None
+            self._take_estimate(goal_in_map(res, self.pose), goal_yaw_in_map(res, self.pose), res)
         else:
             self.view.last_mile = res.reason
             if self.goal_est is not None:
@@ -248,6 +265,54 @@ class RNRNavAgent:
         if self.goal_est is None:
             return False
         return float(np.linalg.norm(self.goal_est - self.pose.xz)) < c.stop_radius
+
+    def _take_estimate(self, est: np.ndarray, yaw: float, res) -> None:
+        """A successful match: refine the committed goal, or vote (and commit once enough estimates agree)."""
+        c = self.cfg.vote
+        if any(np.linalg.norm(est - r) < self.cfg.reject_radius for r in self.rejected):
+            self.view.last_mile = f"ignored: {res.distance:.2f} m, near a rejected estimate"
+            return
+        if self.goal_est is not None and np.linalg.norm(est - self.goal_est) <= c.refine_radius:
+            self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = est, yaw, 0, None
+            self.voter.add(est, self.t)
+            self.last_ok_step, self.last_ok_distance = self.t, res.distance
+            self.view.last_mile = f"ok: {res.inliers} inliers, {res.distance:.2f} m"
+            return
+        voted = self.voter.add(est, self.t)
+        if voted is None:
+            self.view.last_mile = (f"candidate {self.voter.support(est)}/{c.needed}: {res.inliers} inliers, "
+                                   f"{res.distance:.2f} m")
+            return
+        self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = voted, yaw, 0, None
+        self.last_ok_step, self.last_ok_distance, self.verify_steps = self.t, res.distance, 0
+        self.view.last_mile = f"ok (confirmed): {res.inliers} inliers, {res.distance:.2f} m"
+
+    def _stop_or_verify(self) -> Action:
+        """STOP when a match made at this step confirms the goal is near; otherwise turn to the goal heading and look,
+        and reject the estimate when that finds nothing (``verify_stop``)."""
+        c = self.cfg
+        if not c.verify_stop or (self.last_ok_step == self.t and self.last_ok_distance < c.verify_distance):
+            self.view.mode = "stop"
+            return Action.STOP
+        self.view.mode = "verify"
+        self.verify_steps += 1
+        if self.verify_steps <= c.verify_budget and self.goal_yaw is not None:
+            err = wrap_angle(self.goal_yaw - self.pose.yaw)
+            if abs(err) > TURN_ANGLE / 2:
+                return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+        self._reject_goal()
+        return Action.TURN_LEFT
+
+    def _reject_goal(self) -> None:
+        """The goal estimate did not survive verification: forget it and the votes for it, explore again."""
+        bad = self.goal_est
+        self.rejected.append(bad)
+        self.voter.estimates = [(t, p) for t, p in self.voter.estimates
+                                if np.linalg.norm(p - bad) >= self.cfg.reject_radius]
+        self.goal_est, self.goal_yaw, self.target, self.plan_cache = None, None, None, None
+        self.verify_steps, self.lm_failures = 0, 0
+        self.view.mode = "explore"
+        self.view.last_mile = "rejected: no match at the estimated goal"
 
     # ------------------------------------------------------------------------------------------------ exploration
     def _window(self, extra_xz: list[np.ndarray]) -> tuple[int, int, int, int]:
@@ -334,7 +399,7 @@ class RNRNavAgent:
         if len(raw) == 0:
             if self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
                 tm["planning"] = (time.perf_counter() - t0) * 1e3
-                return Action.STOP
+                return self._stop_or_verify()
             if self.goal_est is None:
                 self.visited.append(self.target)
                 self.target = None
@@ -358,7 +423,7 @@ class RNRNavAgent:
             action = Action.MOVE_FORWARD
         near_goal = self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked
         if near_goal and self.collisions >= 2:
-            action = Action.STOP
+            action = self._stop_or_verify()
         tm["planning"] = (time.perf_counter() - t0) * 1e3
         return action
 

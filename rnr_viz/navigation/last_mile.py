@@ -20,7 +20,7 @@ import numpy as np
 from jaxtyping import Float, UInt8
 
 from rnr_viz.geometry.camera import Intrinsics, unproject
-from rnr_viz.geometry.transforms import Pose2D, T_agent_cam
+from rnr_viz.geometry.transforms import Pose2D, T_agent_cam, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -33,6 +33,9 @@ class LastMileConfig:
     """SIFT detector contrast threshold (OpenCV default 0.04 finds too few keypoints on our textures)."""
     max_3d_residual: float = 0.25
     """3-D check (with the goal depth): a match agrees when its points are within this after the PnP pose, metres."""
+    min_agree_fraction: float = 0.5
+    """... and at least this fraction of the RANSAC inliers must agree in 3-D (a pose that many 2-D inliers support
+    but few 3-D points confirm is a wrong one: measured in false-STOP episodes, e.g. 117 inliers / 23 agreeing)."""
     min_matches: int = 20
     """Fewer ratio-test matches (with valid depth) than this fail before PnP."""
     min_inliers: int = 20
@@ -132,9 +135,10 @@ class GoalMatcher:
         res = solve_goal_pose(cur_uv, goal_uv, depth, self.K, self.cfg)
         if res.ok and self._goal_depth is not None:
             res.agree_3d = agreement_3d(res, cur_uv, goal_uv, depth, self._goal_depth, self.K, self.cfg.max_3d_residual)
-            if res.agree_3d < self.cfg.min_inliers:
+            need = max(self.cfg.min_inliers, math.ceil(self.cfg.min_agree_fraction * res.inliers))
+            if res.agree_3d < need:
                 return LastMileResult(False, res.matches, res.inliers,
-                                      f"{res.agree_3d} matches agree in 3-D < {self.cfg.min_inliers}", agree_3d=res.agree_3d)
+                                      f"{res.agree_3d} matches agree in 3-D < {need}", agree_3d=res.agree_3d)
         if res.ok and res.distance < self.cfg.near_distance:
             angle = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(res.R_goal_cur)) - 1.0) / 2.0))))
             diff = float(np.abs(_gray(rgb, 1.0).astype(np.float32) - self._goal_gray).mean())
@@ -200,9 +204,56 @@ def agreement_3d(res: LastMileResult, cur_uv: Float[np.ndarray, "M 2"], goal_uv:
     return int((np.linalg.norm(moved - unproject(K, goal_uv[keep], dg[keep]), axis=1) < max_residual).sum())
 
 
+def goal_yaw_in_map(result: LastMileResult, pose: Pose2D) -> float:
+    """The goal camera's yaw in the map frame (radians, positive = left), from the current map-frame pose."""
+    if result.R_goal_cur is None:
+        raise ValueError("no goal estimate in a failed last-mile result")
+    f_cam = result.R_goal_cur.T @ np.array([0.0, 0.0, 1.0])  # the goal camera's optical axis, current camera frame
+    f_agent = T_agent_cam()[:3, :3] @ f_cam
+    return float(wrap_angle(pose.yaw + math.atan2(-f_agent[0], -f_agent[2])))  # forward = (-sin yaw, -cos yaw)
+
+
 def goal_in_map(result: LastMileResult, pose: Pose2D) -> Float[np.ndarray, "2"]:
     """The goal camera's floor position (x_m, z_m) in the map frame, from the current map-frame pose."""
     if result.goal_cam is None:
         raise ValueError("no goal estimate in a failed last-mile result")
     p_agent = T_agent_cam() @ np.append(result.goal_cam, 1.0)
     return pose.apply(np.array([p_agent[0], p_agent[2]]))
+
+
+@dataclass(frozen=True)
+class VoteConfig:
+    """When single last-mile estimates become the agent's goal (our addition; the paper trusts one PnP solution)."""
+
+    needed: int = 2
+    """Estimates (from different steps) that must agree before the agent commits to a goal position; 1 = trust
+    every estimate. A single wrong PnP solution was behind most false STOPs (5 of 8 diagnosed test episodes)."""
+    radius: float = 0.75
+    """Estimates within this of each other agree, metres."""
+    memory: int = 60
+    """Estimates older than this many steps are forgotten."""
+    refine_radius: float = 1.0
+    """Once committed, an estimate within this of the goal replaces it (closer views are more precise); farther
+    ones are votes for another position."""
+
+
+class GoalVoter:
+    """Accumulates map-frame goal estimates; a position is accepted once ``needed`` recent estimates agree."""
+
+    def __init__(self, cfg: VoteConfig = VoteConfig()) -> None:
+        self.cfg = cfg
+        self.estimates: list[tuple[int, np.ndarray]] = []
+
+    def add(self, xz: Float[np.ndarray, "2"], step: int) -> Float[np.ndarray, "2"] | None:
+        """Record an estimate made at ``step``; the mean of the agreeing recent estimates when there are enough."""
+        c = self.cfg
+        xz = np.asarray(xz, np.float64)
+        self.estimates = [(t, p) for t, p in self.estimates if step - t < c.memory] + [(step, xz)]
+        close = [p for _, p in self.estimates if np.linalg.norm(p - xz) <= c.radius]
+        if len(close) < c.needed:
+            return None
+        return np.mean(close, axis=0)
+
+    def support(self, xz: Float[np.ndarray, "2"]) -> int:
+        """Recent estimates within ``radius`` of ``xz``."""
+        return sum(np.linalg.norm(p - np.asarray(xz)) <= self.cfg.radius for _, p in self.estimates)

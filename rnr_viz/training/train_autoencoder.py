@@ -73,6 +73,11 @@ class AutoencoderTrainConfig:
     """Batch source: random box rooms, or the simulator's train/val scenes (``rnr_viz.training.data``)."""
     model: RNRMapConfig = field(default_factory=RNRMapConfig)
     """Architecture."""
+    init_from: str = ""
+    """Start from this model checkpoint (``autoencoder.pt``): its encoder always (same encoder config required), its
+    decoder tensors where their shapes match the new decoder (a wider decoder starts from scratch)."""
+    freeze_encoder: bool = False
+    """Train the decoder only (the encoder is not updated; F_loc / F_stop trained on it stay valid)."""
 
 
 def make_sources(cfg: AutoencoderTrainConfig) -> tuple[BatchSource, BatchSource]:
@@ -140,10 +145,45 @@ def learning_rate(cfg: AutoencoderTrainConfig, step: int) -> float:
     return cfg.lr * (cfg.lr_final_fraction + (1 - cfg.lr_final_fraction) * 0.5 * (1 + math.cos(math.pi * t)))
 
 
+def trainable_parameters(model: RNRMap, cfg: AutoencoderTrainConfig) -> list[torch.nn.Parameter]:
+    """The decoder's parameters when ``freeze_encoder``, else all (frozen ones get ``requires_grad=False``)."""
+    if cfg.freeze_encoder:
+        model.encoder.requires_grad_(False)
+        return list(model.renderer.parameters())
+    return list(model.parameters())
+
+
 def make_optimizer(model: RNRMap, cfg: AutoencoderTrainConfig) -> torch.optim.Optimizer:
+    params = trainable_parameters(model, cfg)
     if cfg.optimizer == "adam":
-        return torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    return torch.optim.RMSprop(model.parameters(), lr=cfg.lr)
+        return torch.optim.Adam(params, lr=cfg.lr)
+    return torch.optim.RMSprop(params, lr=cfg.lr)
+
+
+def initialise_from(model: RNRMap, path: str) -> dict[str, list[str]]:
+    """Copy a checkpoint's encoder (must match) and its shape-matching decoder tensors into ``model``.
+
+    Returns the names of the decoder tensors that were copied and of those left at their initialisation."""
+    from rnr_viz.model.rnr_map import read_checkpoint
+
+    payload = read_checkpoint(path)
+    src_cfg = RNRMapConfig.from_dict(payload["config"])
+    if src_cfg.encoder != model.cfg.encoder or src_cfg.map != model.cfg.map:
+        raise ValueError(f"{path}: its encoder / map config differs from the model's; cannot initialise from it")
+    state = payload["state_dict"]
+    own = model.state_dict()
+    copied, fresh = [], []
+    for k, v in own.items():
+        if k in state and state[k].shape == v.shape:
+            own[k] = state[k]
+            if k.startswith("renderer."):
+                copied.append(k)
+        elif k.startswith("encoder."):
+            raise ValueError(f"{path}: encoder tensor {k} is missing or has another shape")
+        else:
+            fresh.append(k)
+    model.load_state_dict(own)
+    return {"copied_decoder": copied, "fresh": fresh}
 
 
 def save_state(path: Path, model: RNRMap, opt: torch.optim.Optimizer, step: int, rng: np.random.Generator,
@@ -181,6 +221,10 @@ def train(cfg: AutoencoderTrainConfig, sources: tuple[BatchSource, BatchSource] 
     rng = seed_everything(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     model = RNRMap(cfg.model)
+    if cfg.init_from:
+        init = initialise_from(model, cfg.init_from)
+        tqdm.write(f"initialised from {cfg.init_from}: {len(init['copied_decoder'])} decoder tensors copied, "
+                   f"{len(init['fresh'])} fresh")
     opt = make_optimizer(model, cfg)
     train_src, val_src = sources or make_sources(cfg)
     val_rng = np.random.default_rng(cfg.seed + 1_000_003)

@@ -70,3 +70,59 @@ def test_fstop_alone_can_stop(setup):
 def test_act_before_reset():
     with pytest.raises(RuntimeError):
         RNRNavAgent(RNRMap()).act(None)  # type: ignore[arg-type]
+
+
+class _FakeMatcher:
+    """Last-mile stand-in (test-only, privileged): claims the goal is at world point ``claim_xz`` while the agent is
+    within ``radius`` of it (or always, ``radius=inf``) and its count of answers allows."""
+
+    def __init__(self, sim, claim_xz, radius: float = float("inf"), answers: int = 10**9) -> None:
+        self.sim, self.claim, self.radius, self.answers = sim, np.asarray(claim_xz, float), radius, answers
+
+    def estimate(self, rgb, depth):
+        from rnr_viz.navigation.last_mile import LastMileResult
+
+        pose = self.sim.pose
+        if self.answers <= 0 or np.linalg.norm(self.claim - pose.xz) > self.radius:
+            return LastMileResult(False, 0, 0, "fake: no match")
+        self.answers -= 1
+        local = pose.inverse().apply(self.claim)  # agent frame (x, z)
+        return LastMileResult(True, 50, 50, "ok", np.array([local[0], 0.0, -local[1]]), np.eye(3))
+
+
+def _with_matcher(agent, matcher):
+    reset = agent.reset
+
+    def patched(*a, **k):
+        reset(*a, **k)
+        agent.matcher = matcher
+
+    agent.reset = patched
+    return agent
+
+
+def test_stop_needs_a_confirmed_and_verified_estimate(setup):
+    """A true estimate that keeps matching ends in STOP at the goal; one estimate alone is only a candidate."""
+    sim, ep, model = setup
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=4)), _FakeMatcher(sim, ep.goal.xz))
+    res = run_episode(sim, agent, ep, max_steps=120)
+    assert res.stopped and res.success_habitat == 1.0 and agent.view.mode == "stop"
+    single = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=4)), _FakeMatcher(sim, ep.goal.xz, answers=1))
+    recs = list(step_episode(sim, single, ep, default_measures(max_steps=8), max_steps=8))
+    assert single.goal_est is None and single.view.last_mile == "fake: no match"
+    assert all(r.action != Action.STOP for r in recs)
+
+
+def test_unverified_estimate_is_rejected_not_stopped_at(setup):
+    """Estimates that stop matching once the agent gets there (a wrong PnP solution): no STOP, the estimate is
+    rejected and later estimates near it are ignored."""
+    sim, ep, model = setup
+    wrong = ep.start.xz + 1.2 * ep.start.forward_xz()  # 1.2 m ahead of the start, far from the goal
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2)), _FakeMatcher(sim, wrong, answers=2))
+    recs = list(step_episode(sim, agent, ep, default_measures(max_steps=60), max_steps=60))
+    assert all(r.action != Action.STOP for r in recs)
+    assert len(agent.rejected) == 1 and agent.goal_est is None
+    assert np.linalg.norm(ep.start.apply(agent.rejected[0]) - wrong) < 0.3
+    agent.matcher = _FakeMatcher(sim, wrong)
+    agent.act(recs[-1].obs)
+    assert agent.goal_est is None and agent.view.last_mile.startswith("ignored")

@@ -90,3 +90,65 @@ def test_3d_agreement_with_goal_depth():
     true_inside = int(inside[10:].sum())  # the 50 true correspondences whose goal pixel is in the goal image
     assert true_inside >= 15 and true_inside - 2 <= n_good <= true_inside + int(inside[:10].sum() > 0)
     assert agreement_3d(res, uv, goal_uv, depth, goal_depth + 1.0 * (goal_depth > 0), K, 0.15) == 0
+
+
+def test_goal_voter_commits_only_when_estimates_agree():
+    from rnr_viz.navigation.last_mile import GoalVoter, VoteConfig
+
+    v = GoalVoter(VoteConfig(needed=2, radius=0.5, memory=10))
+    assert v.add(np.array([1.0, 1.0]), step=0) is None  # a single estimate is only a candidate
+    assert v.add(np.array([4.0, 0.0]), step=1) is None  # a far one does not confirm it
+    got = v.add(np.array([1.2, 1.0]), step=2)
+    assert got is not None and np.allclose(got, [1.1, 1.0])
+    assert v.support(np.array([1.0, 1.0])) == 2
+    # estimates older than the memory are forgotten
+    assert v.add(np.array([4.1, 0.0]), step=20) is None
+    assert GoalVoter(VoteConfig(needed=1)).add(np.array([0.0, 0.0]), 0) is not None
+
+
+def _goal_depth_for(uv, goal_uv, depth, c, K):
+    """The synthetic goal view's depth at its keypoints (the geometry of :func:`_synthetic`)."""
+    a = math.radians(20.0)
+    R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
+    v, u = np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)
+    p_goal = (np.stack([(uv[:, 0] - K.cx) / K.fx * depth[v, u], (uv[:, 1] - K.cy) / K.fy * depth[v, u],
+                        depth[v, u]], 1) - c) @ R.T
+    goal_depth = np.zeros((128, 128))
+    gu = np.clip(np.floor(goal_uv).astype(int), 0, 127)
+    inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)
+    goal_depth[gu[inside, 1], gu[inside, 0]] = p_goal[inside, 2]
+    return goal_depth, gu[inside]
+
+
+def test_matcher_rejects_poses_few_3d_points_confirm():
+    """An estimate is refused when less than min_agree_fraction of its RANSAC inliers agree with the goal depth."""
+    K, uv, goal_uv, depth, c = _synthetic(120)
+    inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)  # real goal keypoints are detected in the goal image
+    uv, goal_uv = uv[inside], goal_uv[inside]
+    goal_depth, gpix = _goal_depth_for(uv, goal_uv, depth, c, K)
+
+    def estimate(gd, frac):
+        m = GoalMatcher(np.zeros((128, 128, 3), np.uint8), K, LastMileConfig(min_agree_fraction=frac, min_inliers=10),
+                        gd)
+        m.match = lambda rgb: (uv, goal_uv)  # synthetic correspondences instead of SIFT
+        return m.estimate(np.zeros((128, 128, 3), np.uint8), depth)
+
+    good = estimate(goal_depth, 0.5)
+    assert good.ok and good.agree_3d >= 0.9 * good.inliers
+    # the goal depth wrong (+1 m) at 70 % of the keypoints: 2-D inliers unchanged, few 3-D confirmations
+    wrong = goal_depth.copy()
+    bad_px = gpix[: int(0.7 * len(gpix))]
+    wrong[bad_px[:, 1], bad_px[:, 0]] += 1.0
+    loose, strict = estimate(wrong, 0.0), estimate(wrong, 0.5)
+    assert loose.ok and loose.agree_3d < 0.5 * loose.inliers
+    assert not strict.ok and "agree in 3-D" in strict.reason
+
+
+def test_goal_yaw_in_map():
+    """The synthetic goal camera is turned 20 deg to the right of the current one (R rotates +z towards +x)."""
+    from rnr_viz.navigation.last_mile import goal_yaw_in_map
+
+    K, uv, goal_uv, depth, c = _synthetic(60)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert math.degrees(goal_yaw_in_map(res, Pose2D.identity())) == pytest.approx(-20.0, abs=0.5)
+    assert math.degrees(goal_yaw_in_map(res, Pose2D(1.0, 2.0, math.radians(50.0)))) == pytest.approx(30.0, abs=0.5)

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
@@ -47,3 +48,34 @@ def test_cli_end_to_end_and_resume(tmp_path):
     assert train_main(args) == 0
     steps = [json.loads(l)["step"] for l in (out / "log.jsonl").read_text().splitlines() if "loss" in l]
     assert steps == [1, 2, 3]  # resumed from step 2, not restarted
+
+
+def test_decoder_only_training_from_a_checkpoint(tmp_path):
+    """--init-from copies the encoder (and matching decoder tensors); --freeze-encoder leaves the encoder unchanged."""
+    batch = SyntheticBatchSource((16, 16), frames=2).sample(1, np.random.default_rng(5))
+    src = FixedBatchSource(batch)
+    small = dict(batch_sequences=1, frames=2, image_hw=(16, 16), rays_per_sequence=64, val_every=0, ckpt_every=3,
+                 log_every=1, resume=False, warmup_steps=0)
+    base_model = RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))
+    train(AutoencoderTrainConfig(steps=3, out_dir=str(tmp_path / "base"), model=base_model, **small), (src, src))
+    base = load_checkpoint(tmp_path / "base" / "autoencoder.pt")
+    wide = RNRMapConfig(decoder=DecoderConfig(width=24, layers=2, samples=8))
+    train(AutoencoderTrainConfig(steps=3, out_dir=str(tmp_path / "wide"), model=wide, lr=1e-2,
+                                 init_from=str(tmp_path / "base" / "autoencoder.pt"), freeze_encoder=True, **small),
+          (src, src))
+    out = load_checkpoint(tmp_path / "wide" / "autoencoder.pt")
+    assert out.cfg.decoder.width == 24
+    for (k, a), b in zip(base.encoder.state_dict().items(), out.encoder.state_dict().values()):
+        assert torch.equal(a, b), k
+    # the colour head's last layer has the same shape in both decoders: copied, then trained away from the copy
+    assert not torch.equal(base.renderer.head[-1].weight, out.renderer.head[-1].weight)
+
+
+def test_init_from_rejects_another_encoder(tmp_path):
+    from rnr_viz.model.configs import EncoderConfig
+    from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
+    from rnr_viz.training.train_autoencoder import initialise_from
+
+    path = save_checkpoint(RNRMap(RNRMapConfig(encoder=EncoderConfig(block_channels=32))), tmp_path / "a.pt")
+    with pytest.raises(ValueError, match="encoder"):
+        initialise_from(RNRMap(RNRMapConfig()), str(path))
