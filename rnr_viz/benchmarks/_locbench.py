@@ -84,8 +84,10 @@ def recall_rows(name: str, pos_err: np.ndarray, yaw_err: np.ndarray | None, ms: 
 
 def heatmap_panel(heat: np.ndarray, counts: np.ndarray, true_rc: np.ndarray, pred_rc: tuple[int, int],
                   size: int = 192) -> np.ndarray:
-    """Observed cells grey, heatmap in red-yellow, truth red dot, prediction blue dot; (size, size, 3) uint8 BGR."""
+    """Observed cells grey (the rest of the heatmap's support, around them, dark grey), heatmap in red-yellow, truth red
+    dot, prediction blue ring; (size, size, 3) uint8 BGR."""
     img = np.zeros((*heat.shape, 3), np.float32)
+    img[(heat > 0) & (counts <= 0)] = 0.15
     img[counts > 0] = 0.35
     h = heat / max(float(heat.max()), 1e-12)
     img[..., 2] = np.maximum(img[..., 2], h)

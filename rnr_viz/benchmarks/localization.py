@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> dict:
     if not a.no_baselines:
         rows += _baselines(model, cases, a.rc_queries, a.rc_res)
     fig = example_figure(pick_examples(recs, case_of), Path(a.figure_dir) / f"localization_{a.variant}.png",
-                         f"F_loc ({a.variant}): query | heatmap (red = truth, blue = found)")
+                         f"F_loc ({a.variant}): query | heatmap (grey = observed, red = truth, blue = found)")
     table = format_table(rows)
     extra = {"query_cell_observed": float(np.mean([c.counts[int(round(r["true_rc"][0])), int(round(r["true_rc"][1]))]
                                                     > 0 for r, (c, _) in zip(recs, case_of)])),

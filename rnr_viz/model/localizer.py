@@ -62,6 +62,10 @@ class LocalizerConfig:
     """Initial weight of the raw best-rotation correlation in the heatmap logits."""
     window_margin: int = 4
     """Cells kept around the observed cells' bounding box (see :func:`observed_window`)."""
+    support_dilation: int = 2
+    """The heatmap covers the observed cells and the cells within this many (Chebyshev) of one
+    (:func:`heatmap_support`): a camera never sees the floor it stands on, and the query's own cell was unobserved
+    in 25.5 % of the test queries (measured, LOCALIZER_CARD.md). 0 = observed cells only."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -135,6 +139,15 @@ def observed_window(counts: Float[torch.Tensor, "B Hm Wm"], n: int, margin: int)
     return r0, r1, c0, c1
 
 
+def heatmap_support(counts: Float[torch.Tensor, "B Hm Wm"], dilation: int) -> torch.Tensor:
+    """Cells the heatmap may point to: observed (count > 0), grown by ``dilation`` cells (a (2d+1)^2 max filter)."""
+    obs = counts > 0
+    if dilation <= 0:
+        return obs
+    k = 2 * dilation + 1
+    return F.max_pool2d(obs.unsqueeze(1).float(), k, stride=1, padding=dilation).squeeze(1) > 0
+
+
 def key_spectrum(key: Float[torch.Tensor, "B C H W"], n: int) -> torch.Tensor:
     """rfft2 of the key map zero-padded for an n x n filter: (B, C, H+n-1, (W+n-1)//2+1) complex."""
     return torch.fft.rfft2(key, s=(key.shape[-2] + n - 1, key.shape[-1] + n - 1))
@@ -167,7 +180,7 @@ class LocalizerOutput:
     """Raw F_loc outputs for a batch."""
 
     log_heatmap: Float[torch.Tensor, "B Hm Wm"]
-    """log-probabilities over cells (-inf on unobserved cells)."""
+    """log-probabilities over cells (-inf outside :func:`heatmap_support`)."""
     heading_logits: Float[torch.Tensor, "B K"]
     """Heading-bin logits (bin k centred on yaw 2 pi k / K)."""
     corr: Float[torch.Tensor, "B R Hm Wm"]
@@ -243,9 +256,9 @@ class Localizer(nn.Module):
         key_f = self.key_features(lat, cnt).index_select(0, map_idx)
         filt, nq = self.query_filters(q_lat, q_cnt)
         corr = correlate_fft(key_f, filt, H, W) / nq.clamp(min=1.0).view(-1, 1, 1, 1)
-        observed = cnt.index_select(0, map_idx) > 0
+        support = heatmap_support(cnt, self.cfg.support_dilation).index_select(0, map_idx)
         logits = self.e1(corr).squeeze(1) + self.corr_scale * corr.amax(1)
-        logits = logits.masked_fill(~observed, float("-inf"))
+        logits = logits.masked_fill(~support, float("-inf"))
         log_e = torch.log_softmax(logits.flatten(1), 1).view_as(logits)
         return log_e, self._heading(corr, log_e), corr
 
@@ -266,16 +279,18 @@ def heading_bin(yaw: Float[torch.Tensor, "B"], bins: int) -> torch.Tensor:
 
 
 def gaussian_heatmap(
-    target_rc: Float[torch.Tensor, "B 2"], counts: Float[torch.Tensor, "B Hm Wm"], sigma: float = 1.0
+    target_rc: Float[torch.Tensor, "B 2"], counts: Float[torch.Tensor, "B Hm Wm"], sigma: float = 1.0,
+    dilation: int = 0,
 ) -> Float[torch.Tensor, "B Hm Wm"]:
-    """E_gt: a Gaussian (sigma in cells) at fractional cells (row, col), masked to observed cells, summing to 1.
+    """E_gt: a Gaussian (sigma in cells) at fractional cells (row, col), masked to the heatmap's support (observed
+    cells grown by ``dilation``, :func:`heatmap_support`), summing to 1.
 
-    A target whose Gaussian has (numerically) no mass on observed cells falls back to its nearest observed cell."""
+    A target whose Gaussian has (numerically) no mass on the support falls back to its nearest supported cell."""
     B, H, W = counts.shape
     r = torch.arange(H, dtype=torch.float32).view(1, H, 1)
     c = torch.arange(W, dtype=torch.float32).view(1, 1, W)
     d2 = (r - target_rc[:, 0].view(B, 1, 1)) ** 2 + (c - target_rc[:, 1].view(B, 1, 1)) ** 2
-    obs = counts > 0
+    obs = heatmap_support(counts, dilation)
     g = torch.exp(-0.5 * d2 / sigma**2) * obs
     s = g.flatten(1).sum(1)
     empty = s < 1e-6
@@ -339,7 +354,7 @@ class LocalizationResult:
     """F_loc answer for one query against one map."""
 
     heatmap: Float[np.ndarray, "Hm Wm"]
-    """Probabilities over cells (0 on unobserved cells, sums to 1)."""
+    """Probabilities over cells (0 outside :func:`heatmap_support`, sums to 1)."""
     cell: tuple[int, int]
     """Argmax (row, col)."""
     xz: tuple[float, float]

@@ -133,7 +133,7 @@ class AgentView:
 
     step: int = 0
     mode: str = "idle"
-    """"spin", "explore", "last_mile", "recover" or "stop"."""
+    """"spin", "explore", "last_mile", "verify" (checking a goal estimate before STOP), "recover" or "stop"."""
     action: int = -1
     pose: Pose2D = field(default_factory=Pose2D.identity)
     """Estimated agent pose in the map frame."""

@@ -24,7 +24,7 @@ from jaxtyping import Float
 
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.model.localizer import gaussian_heatmap
+from rnr_viz.model.localizer import LocalizerConfig, gaussian_heatmap
 from rnr_viz.model.query import embed_query
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.training.data import Trajectories
@@ -155,7 +155,7 @@ class LocSampler:
         counts = cnt.expand(Q, -1, -1)
         return LocBatch(
             map_lat=lat, map_cnt=cnt, map_idx=torch.zeros(Q, dtype=torch.long), q_lat=q_lat, q_cnt=q_cnt,
-            e_gt=gaussian_heatmap(target_t, counts, cfg.sigma), target_rc=target_t,
+            e_gt=gaussian_heatmap(target_t, counts, cfg.sigma, LocalizerConfig.support_dilation), target_rc=target_t,
             true_xz=torch.tensor(true_xz, dtype=torch.float32),
             yaw=torch.tensor([poses[i].yaw for i in queries], dtype=torch.float32),
         )

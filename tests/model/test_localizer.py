@@ -9,7 +9,7 @@ import torch
 from rnr_viz.geometry.grid import map_xz_to_cell
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.localizer import (Localizer, LocalizerConfig, correlate_direct, correlate_fft, decode,
-                                     gaussian_heatmap, heading_bin, key_spectrum, load_localizer, localization_loss,
+                                     gaussian_heatmap, heatmap_support, heading_bin, key_spectrum, load_localizer, localization_loss,
                                      observed_window, save_localizer)
 from rnr_viz.model.query import rotate_all, rotate_grid
 
@@ -91,21 +91,33 @@ def test_untrained_localizer_is_raw_correlation_and_finds_patch(cfg, yaw_idx):
     assert d["xz"][0].tolist() == [(c0 - 32) * 0.25, (r0 - 32) * 0.25]
 
 
-def test_heatmap_masked_to_observed_cells_and_normalised():
+@pytest.mark.parametrize("dilation", [0, 2])
+def test_heatmap_masked_to_its_support_and_normalised(dilation):
     torch.manual_seed(1)
     lat = torch.randn(2, 32, 128, 128)
     counts = torch.zeros(2, 128, 128)
     counts[0, 50:80, 60:70] = 3
     counts[1, 30:45, 20:90] = 1
     lat = lat * (counts > 0).unsqueeze(1)
-    loc = Localizer().eval()
+    loc = Localizer(LocalizerConfig(support_dilation=dilation)).eval()
     with torch.no_grad():
         out = loc(lat, counts, torch.randn(3, 32, N, N), torch.ones(3, N, N), torch.tensor([0, 1, 1]))
     e = out.log_heatmap.exp()
     assert torch.allclose(e.sum((1, 2)), torch.ones(3), atol=1e-5)
-    assert float(e[counts[[0, 1, 1]] == 0].abs().max()) == 0.0
+    support = heatmap_support(counts[[0, 1, 1]], dilation)
+    assert float(e[~support].abs().max()) == 0.0 and bool((e[support] > 0).all())
     r0, r1, c0, c1 = observed_window(counts, N, 4)
     assert r0 <= 26 and r1 >= 84 and c0 <= 16 and c1 >= 94 and (r1 - r0 + N - 1) % 16 == 0
+
+
+def test_heatmap_support():
+    counts = torch.zeros(1, 9, 9)
+    counts[0, 4, 4] = 2
+    assert torch.equal(heatmap_support(counts, 0), counts > 0)
+    grown = heatmap_support(counts, 1)
+    assert int(grown.sum()) == 9 and bool(grown[0, 3:6, 3:6].all())
+    counts[0, 0, 0] = 1  # at the map edge the window is clipped
+    assert int(heatmap_support(counts, 2).sum()) == 25 + 9 - 1  # 5x5 around (4, 4), 3x3 clipped at (0, 0), (2, 2) shared
 
 
 def test_gaussian_heatmap_and_loss():

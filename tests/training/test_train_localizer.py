@@ -28,8 +28,11 @@ def test_sampler_targets(box_room, tiny_model, variant, make_trajectories):
     b = s.sample(2, np.random.default_rng(1))
     assert b.map_lat.shape[0] == 2 and b.q_lat.shape[0] == 12 and b.map_idx.tolist() == [0] * 6 + [1] * 6
     assert torch.allclose(b.e_gt.sum((1, 2)), torch.ones(12), atol=1e-5)
+    from rnr_viz.model.localizer import LocalizerConfig, heatmap_support
+
+    support = heatmap_support(b.map_cnt[b.map_idx], LocalizerConfig.support_dilation)
+    assert float(b.e_gt[~support].sum()) == 0.0  # the target lives on the heatmap's support
     obs = b.map_cnt[b.map_idx] > 0
-    assert float(b.e_gt[~obs].sum()) == 0.0
     rc = b.true_xz.flip(1) / 0.25 + 64
     if variant == "loc":
         assert torch.allclose(b.target_rc, rc)
