@@ -328,7 +328,6 @@ def localize_query(self: "RnrVizApp", client: viser.ClientHandle | None) -> None
         self.notify(client, "Not localized", str(e), color="yellow")
         return
     with st.lock:
-        st.query.result = result
         pose_world = mapper.T_world_map.compose(result.pose_map)
         observed = state.counts.numpy() > 0
         self.images.query_heatmap.image = heatmap_rgb(result.heatmap, observed)
@@ -336,6 +335,7 @@ def localize_query(self: "RnrVizApp", client: viser.ClientHandle | None) -> None
                                  st.sim.intrinsics, q.rgb, color=scene_nodes.QUERY_COLOR, scale=0.35)
         self.query.status.content = (f"**Localized** in {1e3 * result.seconds:.0f} ms at x {pose_world.x:.2f}, "
                                      f"z {pose_world.z:.2f} m, yaw {math.degrees(pose_world.yaw):+.0f}°")
+        st.query.result = result  # last: whoever sees the result also sees its panel (the UI tests poll on it)
         with self.server.atomic():
             self._draw_locked(full=True)
 

@@ -50,7 +50,7 @@ def test_query_upload_updates_heatmap(page: Page, viewer: RnrVizApp, tmp_path) -
     page.get_by_role("tab", name="Inspect").click()
     page.locator("input[type=file][accept='image/*']").set_input_files(str(png))
     assert poll(lambda: viewer.state.query.result is not None, timeout_s=15.0)
-    assert not np.array_equal(viewer.images.query_heatmap.image, before)
+    assert poll(lambda: not np.array_equal(viewer.images.query_heatmap.image, before), timeout_s=5.0)
     page.get_by_role("tab", name="Query").click()
     page.wait_for_timeout(500)
     page.screenshot(path=str(ARTIFACTS / "app_query.png"))
