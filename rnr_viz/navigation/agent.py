@@ -307,8 +307,7 @@ class RNRNavAgent:
         """The goal estimate did not survive verification: forget it and the votes for it, explore again."""
         bad = self.goal_est
         self.rejected.append(bad)
-        self.voter.estimates = [(t, p) for t, p in self.voter.estimates
-                                if np.linalg.norm(p - bad) >= self.cfg.reject_radius]
+        self.voter.forget(bad, self.cfg.reject_radius)
         self.goal_est, self.goal_yaw, self.target, self.plan_cache = None, None, None, None
         self.verify_steps, self.lm_failures = 0, 0
         self.view.mode = "explore"

@@ -254,6 +254,10 @@ class GoalVoter:
             return None
         return np.mean(close, axis=0)
 
+    def forget(self, xz: Float[np.ndarray, "2"], radius: float) -> None:
+        """Drop the recorded estimates closer than ``radius`` to ``xz``."""
+        self.estimates = [(t, p) for t, p in self.estimates if np.linalg.norm(p - np.asarray(xz)) >= radius]
+
     def support(self, xz: Float[np.ndarray, "2"]) -> int:
         """Recent estimates within ``radius`` of ``xz``."""
         return sum(np.linalg.norm(p - np.asarray(xz)) <= self.cfg.radius for _, p in self.estimates)

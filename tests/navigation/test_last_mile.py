@@ -70,11 +70,8 @@ def test_matcher_runs_on_rendered_views(box_room):
     assert len(cur_uv) >= 20 and np.allclose(cur_uv, goal_uv, atol=1e-3)
 
 
-def test_3d_agreement_with_goal_depth():
-    K, uv, goal_uv, depth, c = _synthetic(60, outliers=10)
-    res = solve_goal_pose(uv, goal_uv, depth, K)
-    assert res.ok
-    # the goal view's depth at its keypoints, from the same synthetic geometry
+def _goal_depth_for(uv, goal_uv, depth, c, K):
+    """The synthetic goal view's depth at its keypoints (the geometry of :func:`_synthetic`)."""
     a = math.radians(20.0)
     R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
     v, u = np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)
@@ -84,6 +81,15 @@ def test_3d_agreement_with_goal_depth():
     gu = np.clip(np.floor(goal_uv).astype(int), 0, 127)
     inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)
     goal_depth[gu[inside, 1], gu[inside, 0]] = p_goal[inside, 2]
+    return goal_depth, gu[inside]
+
+
+def test_3d_agreement_with_goal_depth():
+    K, uv, goal_uv, depth, c = _synthetic(60, outliers=10)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert res.ok
+    goal_depth, _ = _goal_depth_for(uv, goal_uv, depth, c, K)
+    inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)
     from rnr_viz.navigation.last_mile import agreement_3d
 
     n_good = agreement_3d(res, uv, goal_uv, depth, goal_depth, K, 0.15)
@@ -104,20 +110,6 @@ def test_goal_voter_commits_only_when_estimates_agree():
     # estimates older than the memory are forgotten
     assert v.add(np.array([4.1, 0.0]), step=20) is None
     assert GoalVoter(VoteConfig(needed=1)).add(np.array([0.0, 0.0]), 0) is not None
-
-
-def _goal_depth_for(uv, goal_uv, depth, c, K):
-    """The synthetic goal view's depth at its keypoints (the geometry of :func:`_synthetic`)."""
-    a = math.radians(20.0)
-    R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
-    v, u = np.floor(uv[:, 1]).astype(int), np.floor(uv[:, 0]).astype(int)
-    p_goal = (np.stack([(uv[:, 0] - K.cx) / K.fx * depth[v, u], (uv[:, 1] - K.cy) / K.fy * depth[v, u],
-                        depth[v, u]], 1) - c) @ R.T
-    goal_depth = np.zeros((128, 128))
-    gu = np.clip(np.floor(goal_uv).astype(int), 0, 127)
-    inside = (goal_uv >= 0).all(1) & (goal_uv < 128).all(1)
-    goal_depth[gu[inside, 1], gu[inside, 0]] = p_goal[inside, 2]
-    return goal_depth, gu[inside]
 
 
 def test_matcher_rejects_poses_few_3d_points_confirm():
