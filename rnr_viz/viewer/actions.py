@@ -149,6 +149,8 @@ def step_once(self: "RnrVizApp", from_play: bool = False) -> None:
     """One action of the current (non-manual) agent."""
     st = self.state
     with st.lock:
+        if from_play and not st.playing:  # paused between the play loop's check and this lock: no step
+            return
         if st.session.is_manual:
             st.playing = False
             if not from_play:
@@ -181,6 +183,7 @@ def play(self: "RnrVizApp") -> None:
 
 
 def pause(self: "RnrVizApp") -> None:
+    """Stop playback. Once this returns no further step is taken (the play loop re-checks under the lock)."""
     with self.state.lock:
         self.state.playing = False
         self._draw_locked(full=True)
