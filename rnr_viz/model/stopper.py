@@ -10,6 +10,11 @@ Network (as the supplementary's diagram, with a smaller embedding for the CPU): 
 positional embeddings, one pre-norm self-attention block per sequence (LayerNorm + ``nn.MultiheadAttention`` + residual, MLP), a
 cross-attention block (crop tokens attend to target tokens), the tokens unflattened to the grid, four conv layers and
 a linear layer -> one logit of "within ``radius`` of the target".
+
+Our addition (``corr_rotations > 0``, default): the pose-searched correlation of m_trg with the crop
+(:func:`pose_correlation`, parameter-free, the F_loc correlation on raw latents) as one more channel of the conv head
+and three summary numbers for the linear layer. Without it the attention network stayed at chance on our data
+(validation BCE ln 2 after 300 steps, twice) although the hand-made correlation alone reaches ROC AUC 0.73.
 """
 
 import math
@@ -24,7 +29,7 @@ from torch import nn
 
 from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
 
-STOPPER_FORMAT = 2
+STOPPER_FORMAT = 3
 """Version of the checkpoint layout written by :func:`save_stopper`."""
 
 
@@ -48,6 +53,12 @@ class StopperConfig:
     """Channels of the four-layer conv head."""
     radius: float = 1.0
     """Training label: a query within this many metres of the agent is positive (the success radius)."""
+    corr_rotations: int = 18
+    """Orientations of the pose-searched correlation (:func:`pose_correlation`) fed to the head (0 = off)."""
+    corr_pool: int = 2
+    """The correlation runs on maps pooled this many cells to one (2: 0.5 m, 4x cheaper than full resolution)."""
+    corr_near: int = 2
+    """Shifts within this many pooled cells of the agent count as "near" in the correlation's summary numbers."""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -85,6 +96,43 @@ def egocentric_crop(latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[tor
     return out[:, :D], out[:, D]
 
 
+def _pool_observed(lat: torch.Tensor, cnt: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean latent of the observed cells in each k x k block (ceil: 33 -> 17 for k = 2) and the block's observed
+    mask; unobserved cells and blocks are zero."""
+    obs = (cnt > 0).to(lat.dtype)[:, None]
+    if k == 1:
+        return lat * obs, obs[:, 0]
+    s = F.avg_pool2d(lat * obs, k, k, ceil_mode=True)
+    m = F.avg_pool2d(obs, k, k, ceil_mode=True)
+    return s / m.clamp_min(1e-6) * (m > 0), (m[:, 0] > 0).to(lat.dtype)
+
+
+def pose_correlation(crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
+                     q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"], rotations: int,
+                     pool: int = 2, chunk: int = 64) -> Float[torch.Tensor, "B m m"]:
+    """How well m_trg explains the crop when its camera stands at each cell of the crop, best over ``rotations``
+    headings, on maps pooled ``pool`` x ``pool`` (m = ceil(n / pool), every shift of the pooled grid):
+    ``out[y, x] = max_r sum_{i,j} <crop[y+i-p, x+j-p], Rot_r(m_trg)[i, j]> / |observed Rot_r(m_trg)|`` (p = m // 2).
+    Parameter-free: the F_loc correlation on raw latents, restricted to the crop. A target near the agent peaks near
+    the centre. Measured on the F_stop val cache: the best value within 1 m of the centre alone separates near from
+    far targets with ROC AUC 0.73 (full resolution 0.74 at 4x the cost; 6 ms per sample on one core at pool 2)."""
+    from rnr_viz.model.query import rotate_all
+
+    cl, _ = _pool_observed(crop_lat, crop_cnt, pool)
+    ql, qo = _pool_observed(q_lat, q_cnt, pool)
+    B, D, m, _ = cl.shape
+    p = m // 2
+    rot = rotate_all(torch.cat([ql, qo[:, None]], 1), rotations)  # (B, R, D + 1, m, m)
+    outs = []
+    for b in range(0, B, chunk):  # one grouped conv per chunk: group = sample, its R rotated targets as filters
+        k = min(chunk, B - b)
+        w = rot[b:b + k, :, :-1].reshape(k * rotations, D, m, m)
+        x = F.pad(cl[b:b + k], (p, p, p, p)).reshape(1, k * D, m + 2 * p, m + 2 * p)
+        outs.append(F.conv2d(x, w, groups=k).view(k, rotations, m, m))
+    corr = torch.cat(outs) / rot[:, :, -1].sum((-2, -1))[..., None, None].clamp_min(1.0)
+    return corr.amax(1)
+
+
 class _Block(nn.Module):
     """Pre-norm transformer block: x + Attn(LN(x), LN(ctx)), then x + MLP(LN(x)) (pre-norm trains from scratch
     more readily than post-norm; measured on F_stop: post-norm sat at BCE ln 2 for hundreds of steps)."""
@@ -117,10 +165,11 @@ class Stopper(nn.Module):
         self.pos_trg = nn.Parameter(torch.randn(1, T, E) * 0.02)
         self.self_map, self.self_trg, self.cross = _Block(E, cfg.heads), _Block(E, cfg.heads), _Block(E, cfg.heads)
         C = cfg.conv_channels
+        self.n_corr = 1 if cfg.corr_rotations > 0 else 0
         self.convs = nn.Sequential(
-            nn.Conv2d(E + 1, C, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True),
+            nn.Conv2d(E + 1 + self.n_corr, C, 3, 1, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True),
             nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True), nn.Conv2d(C, C, 3, 2, 1), nn.ReLU(inplace=True))
-        self.head = nn.Linear(C, 1)
+        self.head = nn.Linear(C + 3 * self.n_corr, 1)
 
     def _tokens(self, stem: nn.Conv2d, pos: torch.Tensor, lat: torch.Tensor, cnt: torch.Tensor) -> torch.Tensor:
         obs = (cnt > 0).to(lat.dtype).unsqueeze(1)
@@ -128,8 +177,10 @@ class Stopper(nn.Module):
         return x.flatten(2).transpose(1, 2) + pos
 
     def forward(self, crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
-                q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"]) -> Float[torch.Tensor, "B"]:
-        """Logits of "near the target" for a batch of egocentric crops and target maps."""
+                q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"],
+                corr: Float[torch.Tensor, "B m m"] | None = None) -> Float[torch.Tensor, "B"]:
+        """Logits of "near the target" for a batch of egocentric crops and target maps; ``corr`` is
+        :meth:`correlation` of the same inputs when the caller has it (training caches it), else computed here."""
         n = self.cfg.cells
         for name, t in (("crop_lat", crop_lat), ("q_lat", q_lat)):
             if t.ndim != 4 or t.shape[1:] != (self.cfg.latent_dim, n, n):
@@ -144,8 +195,24 @@ class Stopper(nn.Module):
         t_obs = F.max_pool2d((q_cnt > 0).to(sim.dtype)[:, None], 3, self.cfg.stem_stride, 1).flatten(1)  # (B, Tt)
         best = sim.masked_fill(t_obs[:, None, :] < 0.5, -1.0).amax(-1)  # (B, Tm)
         g = torch.cat([y.transpose(1, 2), best[:, None]], 1).reshape(B, E + 1, self.side, self.side)
-        g = self.convs(g)
-        return self.head(g.mean((2, 3))).squeeze(-1)
+        extra: list[torch.Tensor] = []
+        if self.n_corr:
+            # the pose-searched correlation: as a map for the convs (resized to the token grid) and as three summary
+            # numbers for the head (best near the agent, best anywhere, their difference)
+            pc = corr if corr is not None else self.correlation(crop_lat, crop_cnt, q_lat, q_cnt)
+            p, r = pc.shape[-1] // 2, self.cfg.corr_near
+            near = pc[:, p - r:p + r + 1, p - r:p + r + 1].amax((-2, -1))
+            anywhere = pc.amax((-2, -1))
+            g = torch.cat([g, F.interpolate(pc[:, None], size=(self.side, self.side), mode="nearest")], 1)
+            extra = [torch.stack([near, anywhere, near - anywhere], -1) * 10.0]
+        g = self.convs(g).mean((2, 3))
+        return self.head(torch.cat([g, *extra], -1)).squeeze(-1)
+
+    @torch.no_grad()
+    def correlation(self, crop_lat: torch.Tensor, crop_cnt: torch.Tensor, q_lat: torch.Tensor,
+                    q_cnt: torch.Tensor) -> Float[torch.Tensor, "B m m"]:
+        """:func:`pose_correlation` with this model's settings (no parameters, no gradient)."""
+        return pose_correlation(crop_lat, crop_cnt, q_lat, q_cnt, self.cfg.corr_rotations, self.cfg.corr_pool)
 
     @torch.no_grad()
     def probability(self, latents: Float[torch.Tensor, "D Hm Wm"], counts: Float[torch.Tensor, "Hm Wm"],

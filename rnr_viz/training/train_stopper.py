@@ -3,10 +3,17 @@ trajectories with the encoder frozen).
 
 A sample: in one scene, ``map_frames`` frames of a trajectory window (the last one is the agent's current frame) are
 embedded into a map anchored at the window's first frame (F_map); the egocentric crop around the agent's pose is the
-map input; the target is m_trg of one query frame of the same scene (any trajectory; never one of the embedded
-frames). Label 1 when the query camera is within ``radius`` (1 m, the success radius) of the agent, 0 when it is
-farther than ``neg_radius``; positives and negatives are balanced (half of the negatives "hard", within
-``hard_neg_max``). Loss: binary cross-entropy. CLI: ``python -m rnr_viz.train stopper --steps N --out-dir runs/stopper``.
+map input; the target is m_trg of one query frame. Label 1 when the query camera is within ``radius`` (1 m, the
+success radius) of the agent, 0 when it is farther than ``neg_radius``; positives and negatives are balanced.
+
+Queries follow the paper's rule ("a query frame from the trajectory", embedded or not, and F_stop decides whether it
+lies near the map's anchor): with ``in_trajectory_prob`` a query is a frame of the map's own trajectory around the
+window (embedded frames included, the agent's own frame +- ``self_exclude`` steps excluded), else a frame of any
+other trajectory of the scene (a revisit). Same-trajectory negatives are far parts of the map itself, so the net
+must tell *where* the target is in the map, not only whether it is. Half of the other negatives are "hard" (within
+``hard_neg_max``). A first version drew every query from other trajectories (never an embedded frame): the crop and
+m_trg then shared 7 % of their cells and the net stayed at chance (val BCE 0.693). Loss: binary cross-entropy.
+CLI: ``python -m rnr_viz.train stopper --steps N --out-dir runs/stopper``.
 
 Encoding the map frames is ~95 % of a sample's cost, so the samples are encoded once into a cache
 (``train_maps`` maps x ``queries_per_map`` queries, half precision, ``out_dir/cache_{train,val}.pt``: 2,000 maps =
@@ -51,10 +58,16 @@ class StopperTrainConfig:
     """Queries per map, half positive (a map's encoding is the expensive part)."""
     warmup: int = 100
     """Linear learning-rate warm-up, steps (then cosine decay to 0)."""
-    map_frames: int = 8
+    map_frames: int = 10
     """Frames embedded per map (the last is the agent's frame)."""
-    window: int = 24
+    window: int = 32
     """The map frames are drawn from this many consecutive steps."""
+    in_trajectory_prob: float = 0.5
+    """Probability that a query is a frame of the map's own trajectory (near the window), else of another."""
+    traj_margin: int = 16
+    """Own-trajectory queries come from the window extended by this many steps on either side."""
+    self_exclude: int = 2
+    """Own-trajectory queries are at least this many steps from the agent's frame (never its current view)."""
     neg_radius: float = 1.5
     """Negatives are farther than this from the agent, metres."""
     hard_neg_max: float = 4.0
@@ -102,16 +115,26 @@ class StopperSampler:
         idx = np.sort(np.append(rng.choice(np.arange(e - c.window + 1, e), c.map_frames - 1, replace=False), e))
         agent = sc.pose[t, e, :2].astype(np.float64)
         d = np.linalg.norm(self.flat_xz[k] - agent, axis=1)
-        d[t * L + np.arange(max(0, e - c.window), min(L, e + c.window))] = np.nan  # no (near-)embedded frames
-        pos = np.flatnonzero(d < c.model.radius)
-        hard = np.flatnonzero((d > c.neg_radius) & (d < c.hard_neg_max))
-        far = np.flatnonzero(d > c.neg_radius)
-        if len(pos) < n_pos or len(far) < n_neg:
+        own = t * L + np.arange(max(0, e - c.window - c.traj_margin), min(L, e + c.traj_margin + 1))
+        d_own = d[own]
+        d_own[np.abs(own - (t * L + e)) <= c.self_exclude] = np.nan  # never the agent's current view
+        d_other = d.copy()
+        d_other[own] = np.nan
+        pools = {"own_pos": own[d_own < c.model.radius], "own_neg": own[d_own > c.neg_radius],
+                 "pos": np.flatnonzero(d_other < c.model.radius),
+                 "hard": np.flatnonzero((d_other > c.neg_radius) & (d_other < c.hard_neg_max)),
+                 "far": np.flatnonzero(d_other > c.neg_radius)}
+        if len(pools["own_pos"]) + len(pools["pos"]) == 0 or len(pools["own_neg"]) + len(pools["far"]) == 0:
             return None
-        qs = list(rng.choice(pos, n_pos, replace=False))
-        for j in range(n_neg):  # half of the negatives hard (when there are any)
-            pool = hard if (j % 2 == 0 and len(hard)) else far
-            qs.append(int(rng.choice(pool)))
+
+        def pick(own_pool: str, other_pool: str) -> int:
+            a, b = pools[own_pool], pools[other_pool]
+            use_own = len(a) > 0 and (len(b) == 0 or rng.random() < c.in_trajectory_prob)
+            return int(rng.choice(a if use_own else b))
+
+        qs = [pick("own_pos", "pos") for _ in range(n_pos)]
+        for j in range(n_neg):  # of the other-trajectory negatives, half hard (when there are any)
+            qs.append(pick("own_neg", "hard" if (j % 2 == 0 and len(pools["hard"])) else "far"))
         qs = np.asarray(qs, dtype=np.int64)
         origin = Pose2D(*map(float, sc.pose[t, idx[0]]))
         rel = np.stack([Pose2D(*map(float, sc.pose[t, i])).relative_to(origin).as_array() for i in idx])
@@ -120,7 +143,9 @@ class StopperSampler:
         return {"rgb": np.asarray(sc.rgb[t, idx]), "depth": np.asarray(sc.depth[t, idx], np.float32), "pose": rel,
                 "q_rgb": np.stack([np.asarray(flat_rgb[q]) for q in qs]),
                 "q_depth": np.stack([np.asarray(flat_depth[q], np.float32) for q in qs]),
-                "label": np.array([1.0] * n_pos + [0.0] * n_neg, np.float32), "dist": d[qs].astype(np.float32)}
+                "label": np.array([1.0] * n_pos + [0.0] * n_neg, np.float32), "dist": d[qs].astype(np.float32),
+                "own": np.isin(qs, own).astype(np.float32), "q_index": qs, "agent_index": t * L + e,
+                "map_index": t * L + idx}
 
     def groups(self, n: int, rng: np.random.Generator, n_pos: int, n_neg: int) -> list[dict]:
         out: list[dict] = []
@@ -150,7 +175,8 @@ def encode_groups(ae: RNRMap, groups: list[dict], cells: int) -> dict[str, torch
     return {"c_lat": c_lat.repeat_interleave(nq, 0), "c_cnt": c_cnt.repeat_interleave(nq, 0),
             "q_lat": q_lat, "q_cnt": q_cnt,
             "y": torch.from_numpy(np.concatenate([g["label"] for g in groups])),
-            "dist": torch.from_numpy(np.concatenate([g["dist"] for g in groups]))}
+            "dist": torch.from_numpy(np.concatenate([g["dist"] for g in groups])),
+            "own": torch.from_numpy(np.concatenate([g["own"] for g in groups]))}
 
 
 def build_cache(ae: RNRMap, sampler: StopperSampler, n_maps: int, rng: np.random.Generator, cfg: StopperTrainConfig,
@@ -158,7 +184,8 @@ def build_cache(ae: RNRMap, sampler: StopperSampler, n_maps: int, rng: np.random
     """``n_maps`` encoded groups (``queries_per_map`` queries each, half positive), concatenated; half precision
     latents. Loaded from ``path`` when it exists with the same settings, else built and saved there."""
     key = {"n_maps": n_maps, "queries_per_map": cfg.queries_per_map, "map_frames": cfg.map_frames,
-           "window": cfg.window, "seed": cfg.seed, "cells": cfg.model.cells, "radius": cfg.model.radius,
+           "window": cfg.window, "seed": cfg.seed, "in_trajectory_prob": cfg.in_trajectory_prob,
+           "traj_margin": cfg.traj_margin, "self_exclude": cfg.self_exclude, "cells": cfg.model.cells, "radius": cfg.model.radius,
            "neg_radius": cfg.neg_radius, "hard_neg_max": cfg.hard_neg_max}
     if path is not None and path.is_file():
         saved = torch.load(path, map_location="cpu", weights_only=False)
@@ -182,8 +209,23 @@ def build_cache(ae: RNRMap, sampler: StopperSampler, n_maps: int, rng: np.random
 
 
 def _take(data: dict[str, torch.Tensor], idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """(crop_lat, crop_cnt, q_lat, q_cnt, corr or None, y) of the samples ``idx``."""
+    corr = data["corr"][idx] if "corr" in data else None
     return (data["c_lat"][idx].float(), data["c_cnt"][idx].float(), data["q_lat"][idx].float(),
-            data["q_cnt"][idx].float(), data["y"][idx])
+            data["q_cnt"][idx].float(), corr, data["y"][idx])
+
+
+def add_correlation(model: Stopper, data: dict[str, torch.Tensor], chunk: int = 256) -> dict[str, torch.Tensor]:
+    """The model's parameter-free pose correlation for every cached sample, computed once (``data["corr"]``)."""
+    if not model.n_corr:
+        return data
+    n = len(data["y"])
+    parts = []
+    for i in tqdm(range(0, n, chunk), desc="pose correlation", leave=False):
+        idx = torch.arange(i, min(i + chunk, n))
+        c_lat, c_cnt, q_lat, q_cnt, _, _ = _take({k: v for k, v in data.items() if k != "corr"}, idx)
+        parts.append(model.correlation(c_lat, c_cnt, q_lat, q_cnt))
+    return {**data, "corr": torch.cat(parts)}
 
 
 def _scenes(root: Path, split: str, limit: int) -> list[Trajectories]:
@@ -200,19 +242,35 @@ def load_autoencoder(path: str) -> RNRMap:
     return load_checkpoint(p)  # raises FileNotFoundError naming the path
 
 
+def roc_auc(score: torch.Tensor, y: torch.Tensor) -> float:
+    """Area under the ROC curve: the probability that a random positive scores above a random negative (ties 1/2)."""
+    pos, neg = score[y], score[~y]
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    gt = (pos[:, None] > neg[None, :]).float().mean()
+    eq = (pos[:, None] == neg[None, :]).float().mean()
+    return float(gt + 0.5 * eq)
+
+
 @torch.no_grad()
 def validate(model: Stopper, val: dict[str, torch.Tensor], batch: int = 64) -> dict[str, float]:
-    """BCE, accuracy, precision and recall at 0.5 on the cached validation samples."""
+    """BCE, AUC, accuracy, precision and recall at 0.5 on the cached validation samples; accuracy separately for
+    own-trajectory and other-trajectory queries."""
     model.eval()
-    logits = torch.cat([model(*_take(val, torch.arange(i, min(i + batch, len(val["y"]))))[:4])
+    logits = torch.cat([model(*_take(val, torch.arange(i, min(i + batch, len(val["y"]))))[:5])
                         for i in range(0, len(val["y"]), batch)])
     model.train()
     y = val["y"] > 0.5
     pred = logits > 0
     tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
-    return {"val_bce": float(F.binary_cross_entropy_with_logits(logits, y.float())),
-            "val_acc": float((pred == y).float().mean()), "val_precision": tp / max(1, tp + fp),
-            "val_recall": tp / max(1, tp + fn)}
+    out = {"val_bce": float(F.binary_cross_entropy_with_logits(logits, y.float())), "val_auc": roc_auc(logits, y),
+           "val_acc": float((pred == y).float().mean()), "val_precision": tp / max(1, tp + fp),
+           "val_recall": tp / max(1, tp + fn)}
+    if "own" in val:
+        for name, m in (("own", val["own"] > 0.5), ("other", val["own"] < 0.5)):
+            if m.any():
+                out[f"val_acc_{name}"] = float((pred[m] == y[m]).float().mean())
+    return out
 
 
 def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: StopperSampler | None = None,
@@ -231,6 +289,8 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
     val = build_cache(ae, val_sampler, cfg.val_maps, np.random.default_rng(cfg.seed + 1_000_003), cfg,
                       out / "cache_val.pt", "encode val maps") if cfg.val_every else None
     model = Stopper(cfg.model)
+    data = add_correlation(model, data)
+    val = add_correlation(model, val) if val is not None else None
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda i: min(1.0, (i + 1) / max(1, cfg.warmup)) * 0.5 * (
         1 + math.cos(math.pi * min(1.0, i / max(1, cfg.steps)))))
@@ -249,8 +309,8 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
     with open(out / "log.jsonl", "a") as log, tqdm(total=cfg.steps, initial=step, desc="stopper") as bar:
         while step < cfg.steps:
             idx = torch.from_numpy(rng.choice(len(data["y"]), cfg.batch, replace=False))
-            c_lat, c_cnt, q_lat, q_cnt, y = _take(data, idx)
-            logit = model(c_lat, c_cnt, q_lat, q_cnt)
+            c_lat, c_cnt, q_lat, q_cnt, corr, y = _take(data, idx)
+            logit = model(c_lat, c_cnt, q_lat, q_cnt, corr)
             loss = F.binary_cross_entropy_with_logits(logit, y)
             opt.zero_grad(set_to_none=True)
             loss.backward()

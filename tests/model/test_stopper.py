@@ -5,7 +5,8 @@ import math
 import pytest
 import torch
 
-from rnr_viz.model.stopper import Stopper, StopperConfig, egocentric_crop, load_stopper, save_stopper
+from rnr_viz.model.stopper import (Stopper, StopperConfig, egocentric_crop, load_stopper, pose_correlation,
+                                   save_stopper)
 
 
 def test_crop_identity_and_rotation():
@@ -58,3 +59,28 @@ def test_overfit_loss_falls():
         opt.step()
         losses.append(float(loss.detach()))
     assert losses[-1] < 0.5 * losses[0]
+
+
+@pytest.mark.parametrize("k_rot", [0, 1, 2])
+def test_pose_correlation_finds_a_rotated_shifted_target(k_rot):
+    """The crop holds m_trg turned by k x 90 deg and moved by (dy, dx) = (4, -2) cells: the correlation (pooled 2x,
+    so (2, -1) pooled cells) peaks there; the centred copy peaks at the centre."""
+    torch.manual_seed(k_rot)
+    n, D = 33, 8
+    smooth = torch.nn.functional.avg_pool2d(torch.randn(1, D, n, n), 5, 1, 2)  # neighbours alike, as real latents
+    q = torch.nn.functional.normalize(smooth, dim=1)
+    q_cnt = torch.zeros(1, n, n)
+    q_cnt[:, 8:25, 8:25] = 1.0
+    q = q * q_cnt[:, None]
+    turned, t_cnt = torch.rot90(q, k_rot, dims=(-2, -1)), torch.rot90(q_cnt, k_rot, dims=(-2, -1))
+    crop = torch.roll(turned, shifts=(4, -2), dims=(-2, -1))
+    crop_cnt = torch.roll(t_cnt, shifts=(4, -2), dims=(-2, -1))
+    pc = pose_correlation(crop, crop_cnt, q, q_cnt, rotations=36, pool=2)
+    m = pc.shape[-1]
+    assert m == 17
+    peak = divmod(int(pc[0].argmax()), m)
+    assert peak == (8 + 2, 8 - 1)
+    top2 = pc[0].flatten().topk(2).values
+    assert float(top2[0]) > 0.6 and float(top2[0]) > 1.1 * float(top2[1])  # a clear peak, most of m_trg explained
+    centred = pose_correlation(turned, t_cnt, q, q_cnt, rotations=36, pool=2)
+    assert divmod(int(centred[0].argmax()), m) == (8, 8)

@@ -69,3 +69,21 @@ def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model, make_trajecto
     assert train_main(args) == 0
     recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in recs if "val_acc" not in r] == [1, 2, 3]  # resumed from step 2
+
+
+def test_sampler_draws_own_trajectory_queries_but_never_the_agents_view(box_room, make_trajectories):
+    """The paper's rule: queries come from the map's own trajectory (embedded frames included) with
+    ``in_trajectory_prob``; the agent's own frame +- ``self_exclude`` is never a query."""
+    traj = make_trajectories(3, 24)
+    counts = {}
+    for prob in (1.0, 0.0):
+        s = StopperSampler([traj], _cfg(in_trajectory_prob=prob, self_exclude=1))
+        groups = s.groups(16, np.random.default_rng(1), n_pos=2, n_neg=2)
+        counts[prob] = sum(int(g["own"].sum()) for g in groups)
+        for g in groups:
+            assert (np.abs(g["q_index"] - g["agent_index"]) > 1).all()  # never the agent's view (+- 1 step)
+            traj_of = g["q_index"] // traj.pose.shape[1]
+            assert ((traj_of == g["agent_index"] // traj.pose.shape[1]) >= (g["own"] > 0.5)).all()
+        if prob == 1.0:  # embedded frames are among the queries (the map's own views)
+            assert any(np.isin(g["q_index"], g["map_index"]).any() for g in groups)
+    assert counts[1.0] > counts[0.0]  # with 0, own queries only where the scene offers no other frame
