@@ -156,6 +156,8 @@ class Stopper(nn.Module):
     def __init__(self, cfg: StopperConfig = StopperConfig()) -> None:
         super().__init__()
         self.cfg = cfg
+        self.gate_threshold = 0.5
+        """Probability at which the agent opens the last mile (set from the checkpoint by :func:`load_stopper`)."""
         E, D = cfg.embed_dim, cfg.latent_dim
         self.stem_map = nn.Conv2d(D + 1, E, 3, cfg.stem_stride, 1)
         self.stem_trg = nn.Conv2d(D + 1, E, 3, cfg.stem_stride, 1)
@@ -230,9 +232,13 @@ def save_stopper(model: Stopper, path: str | Path, meta: dict[str, Any] | None =
 
 
 def load_stopper(path: str | Path) -> Stopper:
-    """Rebuild F_stop from :func:`save_stopper` output (eval mode); FileNotFoundError / ValueError name the path."""
+    """Rebuild F_stop from :func:`save_stopper` output (eval mode); FileNotFoundError / ValueError name the path.
+    ``model.gate_threshold`` is the probability calibrated on validation at training's end (meta
+    ``gate_threshold``; 0.5 when the checkpoint has none)."""
     p = read_payload(path, STOPPER_FORMAT, "F_stop")
-    return load_weights(Stopper(StopperConfig.from_dict(p["config"])), p, path)
+    model = load_weights(Stopper(StopperConfig.from_dict(p["config"])), p, path)
+    model.gate_threshold = float((p.get("meta") or {}).get("gate_threshold", 0.5))
+    return model
 
 
 def default_stopper_path() -> Path:

@@ -56,8 +56,9 @@ class NavAgentConfig:
     """Re-run fast marching to the target every this many steps (the path is re-extracted every step)."""
     target_timeout: int = 80
     """Give up an exploration target after this many steps."""
-    stop_threshold: float = 0.5
-    """F_stop probability that opens the last mile."""
+    stop_threshold: float | None = None
+    """F_stop probability that opens the last mile; None = the checkpoint's calibrated gate
+    (``StopperProb.threshold``: the probability that keeps 95 % of the validation positives; 0.5 without one)."""
     fstop_stop_prob: float = 1.01
     """Our optional addition (off by default: > 1): STOP on F_stop alone when its probability stays >= this for
     ``fstop_stop_steps`` steps (the SIFT last mile often fails on 128 px views)."""
@@ -246,7 +247,8 @@ class RNRNavAgent:
         self.fstop_run = self.fstop_run + 1 if p is not None and p >= c.fstop_stop_prob else 0
         if self.fstop_run >= c.fstop_stop_steps:
             return True
-        gate = self.goal_est is not None or p is None or p >= c.stop_threshold
+        thr = c.stop_threshold if c.stop_threshold is not None else float(getattr(self.stop_prob_fn, "threshold", 0.5))
+        gate = self.goal_est is not None or p is None or p >= thr
         if not gate:
             return False
         t0 = time.perf_counter()

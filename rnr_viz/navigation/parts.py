@@ -89,14 +89,22 @@ def latent_score_from_localizer(localizer: torch.nn.Module) -> LatentScoreFn:
     return fn
 
 
-def stop_prob_from_stopper(stopper: torch.nn.Module) -> StopProbFn:
-    """Wrap :class:`rnr_viz.model.stopper.Stopper` as a :data:`StopProbFn`."""
+class StopperProb:
+    """:class:`rnr_viz.model.stopper.Stopper` as a :data:`StopProbFn`; ``threshold`` is the checkpoint's
+    calibrated gate (``Stopper.gate_threshold``, 0.5 when absent)."""
 
-    def fn(state: MapState, pose: Pose2D, query: QueryMap) -> float:
+    def __init__(self, stopper: torch.nn.Module) -> None:
+        self.stopper = stopper
+        self.threshold = float(getattr(stopper, "gate_threshold", 0.5))
+
+    def __call__(self, state: MapState, pose: Pose2D, query: QueryMap) -> float:
         p = torch.tensor(pose.as_array(), dtype=state.latents.dtype)
-        return stopper.probability(state.latents, state.counts, p, query.latents, query.counts)
+        return self.stopper.probability(state.latents, state.counts, p, query.latents, query.counts)
 
-    return fn
+
+def stop_prob_from_stopper(stopper: torch.nn.Module) -> StopperProb:
+    """Wrap :class:`rnr_viz.model.stopper.Stopper` as a :data:`StopProbFn` (with its gate threshold)."""
+    return StopperProb(stopper)
 
 
 def load_localizer_or_none(path: Path | None) -> LatentScoreFn | None:

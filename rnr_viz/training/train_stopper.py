@@ -74,6 +74,10 @@ class StopperTrainConfig:
     """Half the negatives are within this, metres."""
     lr: float = 3e-4
     """Adam learning rate."""
+    gate_recall: float = 0.95
+    """The saved ``gate_threshold``: the probability that keeps this fraction of the validation positives (the agent
+    opens the last mile at it; a recall-calibrated gate, since a missed near-goal step costs more than a wasted
+    match)."""
     val_every: int = 100
     """Validation period, steps."""
     ckpt_every: int = 100
@@ -253,13 +257,30 @@ def roc_auc(score: torch.Tensor, y: torch.Tensor) -> float:
 
 
 @torch.no_grad()
+def predict(model: Stopper, data: dict[str, torch.Tensor], batch: int = 64) -> torch.Tensor:
+    """Logits for every cached sample (eval mode)."""
+    was = model.training
+    model.eval()
+    out = torch.cat([model(*_take(data, torch.arange(i, min(i + batch, len(data["y"]))))[:5])
+                     for i in range(0, len(data["y"]), batch)])
+    model.train(was)
+    return out
+
+
+def gate_threshold(prob: torch.Tensor, y: torch.Tensor, recall: float) -> float:
+    """The largest probability threshold that keeps at least ``recall`` of the positives."""
+    pos = prob[y > 0.5]
+    if len(pos) == 0:
+        return 0.5
+    k = max(1, int(math.ceil(recall * len(pos))))
+    return float(pos.sort(descending=True).values[k - 1])
+
+
+@torch.no_grad()
 def validate(model: Stopper, val: dict[str, torch.Tensor], batch: int = 64) -> dict[str, float]:
     """BCE, AUC, accuracy, precision and recall at 0.5 on the cached validation samples; accuracy separately for
     own-trajectory and other-trajectory queries."""
-    model.eval()
-    logits = torch.cat([model(*_take(val, torch.arange(i, min(i + batch, len(val["y"]))))[:5])
-                        for i in range(0, len(val["y"]), batch)])
-    model.train()
+    logits = predict(model, val, batch)
     y = val["y"] > 0.5
     pred = logits > 0
     tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
@@ -334,8 +355,15 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
                             "np_rng": json.dumps(rng.bit_generator.state)}, ckpt.with_suffix(".tmp"))
                 ckpt.with_suffix(".tmp").replace(ckpt)
                 save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})
-                plot_curves(read_jsonl(out / "log.jsonl"), ["loss", "acc", "val_bce", "val_acc"],
+                plot_curves(read_jsonl(out / "log.jsonl"), ["loss", "acc", "val_bce", "val_acc", "val_auc"],
                             out / "loss_curve.png")
+    if val is not None:  # the final weights with their validation metrics and the calibrated gate
+        metrics = {**metrics, **validate(model, val)}
+        thr = gate_threshold(torch.sigmoid(predict(model, val)), val["y"], cfg.gate_recall)
+        passing = float((torch.sigmoid(predict(model, val))[val["y"] < 0.5] >= thr).float().mean())
+        metrics = {**metrics, "gate_threshold": thr, "gate_recall": cfg.gate_recall, "gate_negatives_passing": passing}
+        save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})
+        print("final: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
     return metrics
 
 

@@ -59,6 +59,28 @@ def test_fstop_gate_and_view(setup):
     assert len(real.view.nodes_xz) >= 0 and real.view.pose.as_array().shape == (3,)
 
 
+class _FixedProb:
+    """A StopProbFn with a calibrated threshold, like parts.StopperProb."""
+
+    def __init__(self, p: float, threshold: float) -> None:
+        self.p, self.threshold = p, threshold
+
+    def __call__(self, state, pose, query) -> float:
+        return self.p
+
+
+@pytest.mark.parametrize("threshold,opens", [(0.25, True), (0.5, False)])
+def test_fstop_gate_uses_the_checkpoints_threshold(setup, threshold, opens):
+    """NavAgentConfig.stop_threshold None: the gate opens at the stopper's own calibrated threshold."""
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=2), stop_prob_fn=_FixedProb(0.3, threshold))
+    list(step_episode(sim, agent, ep, default_measures(max_steps=4), max_steps=4))
+    assert (agent.view.last_mile != "inactive") == opens
+    pinned = RNRNavAgent(model, NavAgentConfig(spin_steps=2, stop_threshold=0.9), stop_prob_fn=_FixedProb(0.3, 0.25))
+    list(step_episode(sim, pinned, ep, default_measures(max_steps=4), max_steps=4))
+    assert pinned.view.last_mile == "inactive"  # an explicit config threshold wins
+
+
 def test_fstop_alone_can_stop(setup):
     sim, ep, model = setup
     agent = RNRNavAgent(model, NavAgentConfig(spin_steps=2, fstop_stop_prob=0.9, fstop_stop_steps=2),

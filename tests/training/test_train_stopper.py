@@ -12,7 +12,7 @@ from rnr_viz.model.rnr_map import RNRMap, save_checkpoint
 from rnr_viz.model.stopper import StopperConfig, load_stopper
 from rnr_viz.train import main as train_main
 from rnr_viz.training.data import save_trajectories
-from rnr_viz.training.train_stopper import StopperSampler, StopperTrainConfig, build_cache
+from rnr_viz.training.train_stopper import StopperSampler, StopperTrainConfig, build_cache, gate_threshold, roc_auc
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +62,8 @@ def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model, make_trajecto
     assert train_main(args) == 0
     for name in ("ckpt_latest.pt", "stopper.pt", "log.jsonl", "loss_curve.png", "config.json", "cache_train.pt"):
         assert (out / name).is_file(), name
-    assert load_stopper(out / "stopper.pt").cfg.cells == 9
+    loaded = load_stopper(out / "stopper.pt")
+    assert loaded.cfg.cells == 9 and 0.0 <= loaded.gate_threshold <= 1.0  # the calibrated gate travels with it
     recs = [json.loads(l) for l in (out / "log.jsonl").read_text().splitlines()]
     assert any("val_acc" in r for r in recs)
     args[args.index("--steps") + 1] = "3"
@@ -87,3 +88,13 @@ def test_sampler_draws_own_trajectory_queries_but_never_the_agents_view(box_room
         if prob == 1.0:  # embedded frames are among the queries (the map's own views)
             assert any(np.isin(g["q_index"], g["map_index"]).any() for g in groups)
     assert counts[1.0] > counts[0.0]  # with 0, own queries only where the scene offers no other frame
+
+
+def test_gate_threshold_keeps_the_asked_recall_and_auc_is_exact():
+    prob = torch.tensor([0.9, 0.8, 0.7, 0.6, 0.75, 0.2, 0.1])
+    y = torch.tensor([1.0, 1, 1, 1, 0, 0, 0])
+    assert gate_threshold(prob, y, 0.75) == pytest.approx(0.7)  # keeps 3 of 4 positives
+    assert gate_threshold(prob, y, 1.0) == pytest.approx(0.6)
+    assert gate_threshold(prob, torch.zeros(7), 0.9) == 0.5  # no positives: the neutral threshold
+    # AUC: 12 positive-negative pairs, the 0.75 negative beats 0.7 and 0.6 -> 10 / 12
+    assert roc_auc(prob, y > 0.5) == pytest.approx(10 / 12)
