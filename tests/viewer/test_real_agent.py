@@ -38,6 +38,9 @@ def test_default_app_runs_the_real_rnr_agent(real_app: RnrVizApp) -> None:
     assert DEFAULT_SCENE.is_file() and AppConfig().agent == "rnr"
     assert s.agent_name == "rnr" and isinstance(s.agent, RNRNavAgent) and s.agent.latent_score_fn is not None
     assert real_app.state.step == STEPS and not s.done
+    # the shipped F_stop runs every step with its calibrated gate, and the panel's number is its output
+    assert s.agent.stop_prob_fn is not None and 0.0 < s.agent.stop_prob_fn.threshold < 0.5
+    assert s.agent.view.stop_prob is not None and 0.0 <= s.agent.view.stop_prob <= 1.0
 
 
 def test_record_holds_the_agents_own_state(real_app: RnrVizApp) -> None:
