@@ -1,6 +1,6 @@
 """CLI: evaluate an image-goal agent on an episode file and print the per-split table (RNR-Map Table 1 protocol).
 
-``python -m rnr_viz.eval --agent oracle|random|rnr|rnr_no_latent|rnr_latent_only|rnr_no_track|frontier
+``python -m rnr_viz.eval --agent oracle|random|rnr|rnr_no_latent|rnr_latent_only|rnr_no_track|frontier|rnr_gt_stop
 --episodes episodes/test.json.gz [--noise] [--limit N] [--per-split N] [--workers N] [--out benchmarks/results/eval_<agent>.json]``
 
 Episodes are independent jobs run by an :class:`EpisodeExecutor` (in-process, or a process pool with one
@@ -24,7 +24,7 @@ from typing import Protocol
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from rnr_viz.tasks.agents import Agent, OracleAgent, RandomAgent, RandomConfig
+from rnr_viz.tasks.agents import Agent, GroundTruthStopper, OracleAgent, RandomAgent, RandomConfig
 from rnr_viz.tasks.episodes import Episode, load_episodes
 from rnr_viz.tasks.runner import EpisodeResult, evaluate, result_to_dict, results_table, run_episode
 
@@ -89,6 +89,8 @@ AGENTS: dict[str, AgentSpec] = {
     "random": AgentSpec(lambda sim, cfg: RandomAgent(RandomConfig(seed=cfg.seed)), needs_images=False),
     **{name: AgentSpec(_nav_agent(name), needs_images=True)
        for name in ("rnr", "rnr_no_latent", "rnr_latent_only", "rnr_no_track", "frontier")},
+    # diagnostic (the paper's "GT Stopper"): the full agent navigating, STOP from the privileged geodesic distance
+    "rnr_gt_stop": AgentSpec(lambda sim, cfg: GroundTruthStopper(_nav_agent("rnr")(sim, cfg), sim), needs_images=True),
 }
 """Agent factories by name."""
 

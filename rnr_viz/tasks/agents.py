@@ -67,6 +67,39 @@ class OracleAgent:
         return self._follower.next_action(obs.gt_pose)
 
 
+class GroundTruthStopper:
+    """Diagnostic, the paper's "GT Stopper" ablation (supp. Table of navigation ablations): the wrapped agent
+    navigates, but STOP comes from the privileged geodesic distance: STOP as soon as the true position is within
+    ``radius`` of the goal; the agent's own STOP, never a success when the ground truth says far, becomes a turn (a
+    false stop turns into a timeout). Its SR bounds what a perfect stopper would give this agent's exploration.
+
+    Args:
+        inner: the navigating agent.
+        sim: the simulator (geodesics).
+        radius: geodesic STOP radius, metres (inside the 1 m success radius of both rules).
+    """
+
+    def __init__(self, inner: Agent, sim, radius: float = 0.9) -> None:
+        self.inner, self.sim, self.radius = inner, sim, float(radius)
+        self._goal_xz: np.ndarray | None = None
+
+    def reset(self, episode: Episode, goal_rgb: UInt8[np.ndarray, "H W 3"],
+              goal_depth: Float[np.ndarray, "H W"]) -> None:
+        self._goal_xz = np.asarray(episode.goal.xz, dtype=np.float64)
+        self.inner.reset(episode, goal_rgb, goal_depth)
+
+    def act(self, obs: Observation) -> Action:
+        if self._goal_xz is None:
+            raise RuntimeError("GroundTruthStopper.act called before reset")
+        if self.sim.geodesic_distance(obs.gt_pose.xz, self._goal_xz) <= self.radius:
+            return Action.STOP
+        a = self.inner.act(obs)
+        return Action.TURN_LEFT if a == Action.STOP else a
+
+    def __getattr__(self, name: str):  # the inner agent's view, timings, ... for the UI and the runner
+        return getattr(self.inner, name)
+
+
 @dataclass(frozen=True)
 class RandomConfig:
     """Parameters of :class:`RandomAgent`."""

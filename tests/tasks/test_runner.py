@@ -8,7 +8,7 @@ from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.scene.navigability import build_nav_grid
 from rnr_viz.scene.simulator import Simulator
 from rnr_viz.scene.types import Action
-from rnr_viz.tasks.agents import OracleAgent, RandomAgent, RandomConfig
+from rnr_viz.tasks.agents import GroundTruthStopper, OracleAgent, RandomAgent, RandomConfig
 from rnr_viz.tasks.episodes import Episode, generate_episodes
 from rnr_viz.tasks.measures import default_measures
 from rnr_viz.tasks.runner import evaluate, results_table, run_episode, step_episode, wilson_interval
@@ -92,6 +92,20 @@ def test_oracle_succeeds_with_sliding_simulator() -> None:
     assert summary["overall"]["n"] == 12 and summary["straight_overall"]["n"] == 6
     table = results_table(results)
     assert "curved_hard" in table and "overall" in table and "100.0" in table
+
+
+def test_ground_truth_stopper_stops_near_the_goal_and_vetoes_false_stops() -> None:
+    """The "GT Stopper" diagnostic: an agent that STOPs at once is vetoed (its STOP becomes a turn) until it is near
+    the goal; wrapped around the oracle with its own STOP removed it still succeeds, stopping within 0.9 m."""
+    sim = Simulator(two_room_mesh(), render=False)
+    ep = generate_episodes(sim, "two_rooms.glb", np.random.default_rng(1), 1, 200)[0]
+    eager = GroundTruthStopper(Scripted([Action.STOP] * 5), sim)
+    recs = list(step_episode(sim, eager, ep, default_measures(max_steps=5), max_steps=5))
+    assert all(r.action == Action.TURN_LEFT for r in recs)  # never stopped far from the goal
+    oracle = GroundTruthStopper(OracleAgent(sim), sim)
+    res = run_episode(sim, oracle, ep)
+    assert res.stopped and res.success_habitat == 1.0
+    assert sim.geodesic_distance(sim.pose.xz, ep.goal.xz) <= 0.9 + 1e-6
 
 
 def test_wilson_interval() -> None:
