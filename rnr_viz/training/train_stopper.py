@@ -221,13 +221,12 @@ def _take(data: dict[str, torch.Tensor], idx: torch.Tensor) -> tuple[torch.Tenso
 
 def add_correlation(model: Stopper, data: dict[str, torch.Tensor], chunk: int = 256) -> dict[str, torch.Tensor]:
     """The model's parameter-free pose correlation for every cached sample, computed once (``data["corr"]``)."""
-    if not model.n_corr:
+    if not model.n_corr or "corr" in data:
         return data
     n = len(data["y"])
     parts = []
     for i in tqdm(range(0, n, chunk), desc="pose correlation", leave=False):
-        idx = torch.arange(i, min(i + chunk, n))
-        c_lat, c_cnt, q_lat, q_cnt, _, _ = _take({k: v for k, v in data.items() if k != "corr"}, idx)
+        c_lat, c_cnt, q_lat, q_cnt, _, _ = _take(data, torch.arange(i, min(i + chunk, n)))
         parts.append(model.correlation(c_lat, c_cnt, q_lat, q_cnt))
     return {**data, "corr": torch.cat(parts)}
 
@@ -359,8 +358,9 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
                             out / "loss_curve.png")
     if val is not None:  # the final weights with their validation metrics and the calibrated gate
         metrics = {**metrics, **validate(model, val)}
-        thr = gate_threshold(torch.sigmoid(predict(model, val)), val["y"], cfg.gate_recall)
-        passing = float((torch.sigmoid(predict(model, val))[val["y"] < 0.5] >= thr).float().mean())
+        prob = torch.sigmoid(predict(model, val))
+        thr = gate_threshold(prob, val["y"], cfg.gate_recall)
+        passing = float((prob[val["y"] < 0.5] >= thr).float().mean())
         metrics = {**metrics, "gate_threshold": thr, "gate_recall": cfg.gate_recall, "gate_negatives_passing": passing}
         save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})
         print("final: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
