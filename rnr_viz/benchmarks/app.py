@@ -39,9 +39,12 @@ def main(argv: list[str] | None = None) -> dict:
             with app.state.lock:
                 if app.state.session.done:
                     app.restart()
+                before = app.state.step
             t = time.perf_counter()
             app.step_once(from_play=True)  # as the play loop calls it (plot redrawn at most once a second)
             step_s.append(time.perf_counter() - t)
+            if app.state.step != before + 1:  # never time a step that was not taken
+                raise RuntimeError(f"step_once did not advance the episode (step {before} -> {app.state.step})")
             timings.append(app.state.live.timings_ms)
         total = time.perf_counter() - t_start
         app.render_worker.idle(30.0)

@@ -149,8 +149,6 @@ def step_once(self: "RnrVizApp", from_play: bool = False) -> None:
     """One action of the current (non-manual) agent."""
     st = self.state
     with st.lock:
-        if from_play and not st.playing:  # paused between the play loop's check and this lock: no step
-            return
         if st.session.is_manual:
             st.playing = False
             if not from_play:
@@ -168,6 +166,14 @@ def step_once(self: "RnrVizApp", from_play: bool = False) -> None:
             self._draw_locked(full=not from_play or st.session.done)
 
 
+def play_step(self: "RnrVizApp") -> None:
+    """The play loop's step: taken only while playing, checked under the state lock (a Pause between the loop's
+    check and this lock means no step; once ``pause`` returns, no further step is taken)."""
+    with self.state.lock:
+        if self.state.playing:
+            self.step_once(from_play=True)
+
+
 def play(self: "RnrVizApp") -> None:
     with self.state.lock:
         if self.state.session.is_manual:
@@ -183,7 +189,7 @@ def play(self: "RnrVizApp") -> None:
 
 
 def pause(self: "RnrVizApp") -> None:
-    """Stop playback. Once this returns no further step is taken (the play loop re-checks under the lock)."""
+    """Stop playback. Once this returns no further step is taken (:func:`play_step` checks under the lock)."""
     with self.state.lock:
         self.state.playing = False
         self._draw_locked(full=True)

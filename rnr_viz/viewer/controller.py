@@ -45,7 +45,7 @@ class RnrVizApp:
     from rnr_viz.viewer.actions import (  # noqa: PLC0415 - the action methods live in their own module
         act, export_recording, localize_query, load_recording, on_scene_click, pause, play, query_as_goal, replay,
         restart, reset, select_agent, select_episode, select_scene, set_ablation, set_noise, set_speed, show_step,
-        start_episode, step_once, upload_query,
+        play_step, start_episode, step_once, upload_query,
     )
 
     def __init__(self, cfg, server: viser.ViserServer, state: AppState, scenes: dict[str, SceneEntry], scene_key: str,
@@ -199,7 +199,7 @@ class RnrVizApp:
                 continue
             t0 = time.perf_counter()
             try:
-                self.step_once(from_play=True)
+                self.play_step()
             except Exception as e:  # noqa: BLE001 - an agent error pauses playback, the server stays up
                 LOG.exception("agent step failed")
                 with self.state.lock:

@@ -93,7 +93,7 @@ def test_oracle_step_and_play(app: RnrVizApp) -> None:
         n = app.state.step
     time.sleep(0.2)
     assert app.state.step == n  # paused
-    app.step_once(from_play=True)  # the play loop's step that lost the race with Pause: not taken
+    app.play_step()  # the play loop's step that lost the race with Pause: not taken
     assert app.state.step == n
 
 
