@@ -45,6 +45,9 @@ class EvalConfig:
     """Evaluate only the first N episodes."""
     per_split: int | None = None
     """Evaluate only the first N episodes of each split (after ``limit``)."""
+    ids_file: Path | None = None
+    """Evaluate only the episodes whose ids this text file lists (one per line; after ``limit`` / ``per_split``),
+    e.g. the episodes whose outcome two runs disagree on."""
     out: Path | None = None
     """Results JSON (default: benchmarks/results/eval_<agent>[_noise].json)."""
     max_steps: int = 500
@@ -108,6 +111,19 @@ def first_per_split(episodes: list[Episode], n: int | None) -> list[Episode]:
             seen[e.split] = seen.get(e.split, 0) + 1
             out.append(e)
     return out
+
+
+def select_ids(episodes: list[Episode], ids_file: Path | None) -> list[Episode]:
+    """The episodes listed in ``ids_file`` (one id per line, blank lines and ``#`` comments ignored), in episode
+    order; all when ``ids_file`` is None. ValueError names ids that are not among ``episodes``."""
+    if ids_file is None:
+        return list(episodes)
+    lines = (ln.split("#", 1)[0].strip() for ln in Path(ids_file).read_text().splitlines())
+    wanted = {ln for ln in lines if ln}
+    unknown = wanted - {e.episode_id for e in episodes}
+    if unknown:
+        raise ValueError(f"{ids_file}: {len(unknown)} ids not among the episodes, e.g. {sorted(unknown)[:3]}")
+    return [e for e in episodes if e.episode_id in wanted]
 
 
 def resolve_scene(scene_id: str) -> Path:
@@ -266,7 +282,7 @@ def main(cfg: EvalConfig) -> dict:
     from rnr_viz.benchmarks.common import save_results
 
     agent_spec(cfg.agent)
-    episodes = first_per_split(load_episodes(cfg.episodes)[: cfg.limit], cfg.per_split)
+    episodes = select_ids(first_per_split(load_episodes(cfg.episodes)[: cfg.limit], cfg.per_split), cfg.ids_file)
     if not episodes:
         raise ValueError(f"{cfg.episodes}: no episodes to evaluate")
     out = cfg.out or Path("benchmarks/results") / f"eval_{cfg.agent}{'_noise' if cfg.noise else ''}.json"

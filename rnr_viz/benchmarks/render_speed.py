@@ -5,6 +5,7 @@ a test-split apartment trajectory (``--source boxroom``: a synthetic box room); 
 """
 
 import argparse
+import time
 
 import numpy as np
 import torch
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench render_speed")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--compile", action="store_true",
+                    help="also time the full and 64x64 renders with the torch.compile'd decoder field (same run)")
     ap.add_argument("--source", choices=["scenes", "boxroom"], default="scenes",
                     help="map built from a test-split apartment trajectory (default) or a synthetic box room")
     args = ap.parse_args(argv)
@@ -91,9 +94,26 @@ def main(argv: list[str] | None = None) -> dict:
         t = time_median(fn, repeats=args.repeats if fn is not full_all else max(5, args.repeats // 4), warmup=2)
         rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"], "hz": 1e3 / t["median_ms"],
                      "authors_ms": AUTHORS_MS[name], "speedup_vs_authors": AUTHORS_MS[name] / t["median_ms"]})
+    compile_s = None
+    if args.compile:  # the same renders with the torch.compile'd field, measured after the eager ones
+        t0 = time.perf_counter()
+        ok = r.compile_field()
+        compile_s = time.perf_counter() - t0
+        if not ok:
+            raise SystemExit("--compile: torch.compile of the decoder field failed (see the warning above)")
+        eager = {row["stage"]: row["median_ms"] for row in rows}
+        for name, fn in (("full 128x128 render", full), ("64x64 render", half)):
+            t = time_median(fn, repeats=args.repeats, warmup=2)
+            rows.append({"stage": f"{name}, torch.compile field", "median_ms": t["median_ms"], "min_ms": t["min_ms"],
+                         "hz": 1e3 / t["median_ms"], "authors_ms": AUTHORS_MS[name],
+                         "speedup_vs_authors": AUTHORS_MS[name] / t["median_ms"],
+                         "speedup_vs_eager": eager[name] / t["median_ms"]})
     table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "authors_ms", "speedup_vs_authors"])
+    if compile_s is not None:
+        table += f"\ntorch.compile of the field (one-time, incl. warm-up): {compile_s:.1f} s"
     table += f"\nmap: {source}, {int((cnt > 0).sum())} observed cells; weights: {weights}; {args.threads} threads"
     cfg = {"threads": args.threads, "repeats": args.repeats, "map_source": source, "weights": weights, "model": model.cfg.to_dict(),
-           "observed_cells": int((cnt > 0).sum()), "mean_opacity_full_render": float(op.mean())}
+           "observed_cells": int((cnt > 0).sum()), "mean_opacity_full_render": float(op.mean()),
+           "compile": args.compile, "compile_seconds": compile_s}
     save_results("render_speed", cfg, rows, table)
     return {"rows": rows}

@@ -14,6 +14,7 @@ the affine style computed per sample from the interpolated latent (identical to 
 because A is linear, and cheaper than gathering 4 styles per sample).
 """
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -24,6 +25,8 @@ from torch import nn
 
 from rnr_viz.geometry.camera import Intrinsics, camera_rays_torch
 from rnr_viz.model.configs import DecoderConfig, MapConfig
+
+log = logging.getLogger("rnr_viz.model")
 
 
 @dataclass
@@ -112,6 +115,7 @@ class LatentRenderer(nn.Module):
         self.head = nn.Sequential(
             nn.Linear(cfg.feature_dim + dir_dim, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, 3)
         )
+        self._compiled_field = None  # set by compile_field()
 
     def prepare(self, latent_map: Float[torch.Tensor, "D Hm Wm"], count: Float[torch.Tensor, "Hm Wm"]) -> PreparedMap:
         D, Hm, Wm = latent_map.shape
@@ -124,7 +128,48 @@ class LatentRenderer(nn.Module):
     def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Density (M,) per metre and feature (M, F) at map-frame points in observed cells.
 
-        ``bf16`` runs the MLP under CPU bfloat16 autocast (AMX; inference only), outputs back in float32."""
+        ``bf16`` runs the MLP under CPU bfloat16 autocast (AMX; inference only), outputs back in float32. After a
+        successful :meth:`compile_field`, calls without gradient (and without ``bf16``) run the compiled field."""
+        fn = self._compiled_field
+        if fn is not None and not bf16 and not torch.is_grad_enabled():
+            try:
+                return fn(pm, p)
+            except Exception as e:  # noqa: BLE001 - a compiler failure must not break rendering
+                log.warning("compiled field failed (%s: %s); rendering with the eager field", type(e).__name__, e)
+                self._compiled_field = None
+        return self._field_eager(pm, p, bf16)
+
+    def compile_field(self) -> bool:
+        """Compile the per-sample field (latent lookup, encoding, MLP, head) with ``torch.compile`` (dynamic
+        shapes) for gradient-free calls, warm it up on a small map, and use it from then on; True when it worked.
+
+        The compiled field fuses the MLP's element-wise work (modulation, demodulation, activations); gradient
+        calls (training, tracking) stay eager. Compiling takes seconds to a minute and needs a C++ compiler: on
+        any failure the eager field stays and a warning is logged. Safe to call from a background thread (callers
+        keep the eager field until the warm-up has finished)."""
+        if self._compiled_field is not None:
+            return True
+        try:
+            fn = torch.compile(self._field_eager, dynamic=True)
+            g = torch.Generator().manual_seed(0)
+            cells = self.map_cfg.cells
+            table = torch.randn(cells * cells, self.cfg.latent_dim, generator=g)
+            pm = PreparedMap(table, torch.ones(cells * cells, dtype=torch.bool), cells, self.map_cfg.cell_size)
+            with torch.no_grad():
+                for m in (257, 1031):  # two sizes: the dynamic-shape graph is the one reused
+                    pts = torch.rand(m, 3, generator=g) * 2.0 - 1.0
+                    got, want = fn(pm, pts), self._field_eager(pm, pts)
+                    if not all(torch.allclose(a, b, rtol=1e-3, atol=1e-4) for a, b in zip(got, want)):
+                        raise RuntimeError("compiled field disagrees with the eager one")
+        except Exception as e:  # noqa: BLE001 - no compiler, unsupported platform, ...
+            log.warning("torch.compile of the decoder field failed (%s: %s); keeping the eager field",
+                        type(e).__name__, str(e).splitlines()[0] if str(e) else "")
+            return False
+        self._compiled_field = fn
+        return True
+
+    def _field_eager(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
         x, y, z = p.unbind(1)
         q = bilinear_lookup(pm.table, pm.cells, pm.cell_size, x, z)
         cf, rf = x / pm.cell_size, z / pm.cell_size

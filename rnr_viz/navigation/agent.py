@@ -59,6 +59,15 @@ class NavAgentConfig:
     stop_threshold: float | None = None
     """F_stop probability that opens the last mile; None = the checkpoint's calibrated gate
     (``StopperProb.threshold``: the probability that keeps 95 % of the validation positives; 0.5 without one)."""
+    match_every: int = 4
+    """Our addition: while F_stop's gate is closed the last mile is still tried every this many steps (0 = never):
+    F_stop misses goals the agent passes (a traced test episode went within 0.1 m of its goal with p <= 0.36)."""
+    approach_candidates: bool = True
+    """Our addition: with no committed goal, walk to the latest unconfirmed estimate (a vote candidate) from the
+    last ``candidate_memory`` steps, where closer views confirm it (or not: then it is dropped, exploration resumes);
+    exploring on instead often took the agent out of sight of the goal before a second estimate came."""
+    candidate_memory: int = 30
+    """Steps a candidate estimate stays worth approaching."""
     fstop_stop_prob: float = 1.01
     """Our optional addition (off by default: > 1): STOP on F_stop alone when its probability stays >= this for
     ``fstop_stop_steps`` steps (the SIFT last mile often fails on 128 px views)."""
@@ -77,6 +86,9 @@ class NavAgentConfig:
     """Largest estimated goal distance of the verifying match, metres."""
     verify_budget: int = 20
     """Steps allowed for turning and looking before the estimate is rejected."""
+    verify_scan: tuple[int, ...] = (0, 1, -1, 2, -2)
+    """Headings looked along while verifying, in turns (10 deg) from the estimated goal heading, in this order; a
+    failed match along each one moves to the next (a view one turn off often matches when the first does not)."""
     reject_radius: float = 1.0
     """Estimates this close to a rejected one are ignored, metres."""
     lastmile_patience: int = 5
@@ -127,7 +139,7 @@ class RNRNavAgent:
         self.voter = GoalVoter(self.cfg.vote)
         self.goal_yaw: float | None = None
         self.last_ok_step, self.last_ok_distance = -1, float("inf")
-        self.verify_steps = 0
+        self.verify_steps, self.verify_scan = 0, 0
         self.rejected: list[np.ndarray] = []
         self.map_state = self.model.new_map()
         self.occ = OccupancyMap(self.cfg.occupancy)
@@ -140,6 +152,7 @@ class RNRNavAgent:
         self.target: np.ndarray | None = None
         self.target_since = 0
         self.visited: list[np.ndarray] = []
+        self.checked: list[np.ndarray] = []  # candidates approached without confirmation
         self.goal_est: np.ndarray | None = None
         self.lm_failures = 0
         self.fstop_run = 0
@@ -220,13 +233,40 @@ class RNRNavAgent:
             self.plan_cache = None
             self.view.mode = "recover"
             return self.queue.pop(0)
+        cand = None if self.goal_est is not None else self._candidate()
         if self.goal_est is not None:
             self.view.mode = "last_mile"
             self.target = self.goal_est
+        elif cand is not None and self._approach(cand):
+            self.view.mode = "candidate"
         else:
             self.view.mode = "explore"
             self._choose_target(tm)
         return self._follow(tm)
+
+    def _candidate(self) -> np.ndarray | None:
+        """The latest vote candidate worth approaching (``approach_candidates``), else None."""
+        c = self.cfg
+        if not c.approach_candidates or not self.voter.estimates:
+            return None
+        t, xz = self.voter.estimates[-1]
+        if self.t - t > c.candidate_memory:
+            return None
+        if any(np.linalg.norm(xz - q) < c.exploration.reach_radius for q in self.checked):
+            return None
+        return xz
+
+    def _approach(self, cand: np.ndarray) -> bool:
+        """Target the candidate; False (and the candidate is dropped) once reached or after ``target_timeout``."""
+        c = self.cfg
+        if self.target is None or not np.array_equal(self.target, cand):
+            self.target, self.target_since, self.plan_cache = cand.copy(), self.t, None
+        reached = np.linalg.norm(cand - self.pose.xz) < c.exploration.reach_radius
+        if reached or self.t - self.target_since > c.target_timeout:
+            self.checked.append(cand.copy())
+            self.target = None
+            return False
+        return True
 
     def _no_progress(self) -> bool:
         """True when, after the look-around, the last ``stuck_window`` positions stay within ``stuck_distance``."""
@@ -248,8 +288,10 @@ class RNRNavAgent:
         if self.fstop_run >= c.fstop_stop_steps:
             return True
         thr = c.stop_threshold if c.stop_threshold is not None else float(getattr(self.stop_prob_fn, "threshold", 0.5))
-        gate = self.goal_est is not None or p is None or p >= thr
+        periodic = c.match_every > 0 and self.t % c.match_every == 0
+        gate = self.goal_est is not None or p is None or p >= thr or periodic or self._candidate() is not None
         if not gate:
+            self.view.last_mile = "inactive"  # not the stale outcome of a match made steps ago
             return False
         t0 = time.perf_counter()
         res = self.matcher.estimate(obs.rgb, obs.depth)
@@ -286,7 +328,7 @@ class RNRNavAgent:
                                    f"{res.distance:.2f} m")
             return
         self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = voted, yaw, 0, None
-        self.last_ok_step, self.last_ok_distance, self.verify_steps = self.t, res.distance, 0
+        self.last_ok_step, self.last_ok_distance, self.verify_steps, self.verify_scan = self.t, res.distance, 0, 0
         self.view.last_mile = f"ok (confirmed): {res.inliers} inliers, {res.distance:.2f} m"
 
     def _stop_or_verify(self) -> Action:
@@ -298,10 +340,12 @@ class RNRNavAgent:
             return Action.STOP
         self.view.mode = "verify"
         self.verify_steps += 1
-        if self.verify_steps <= c.verify_budget and self.goal_yaw is not None:
-            err = wrap_angle(self.goal_yaw - self.pose.yaw)
+        while self.verify_steps <= c.verify_budget and self.goal_yaw is not None \
+                and self.verify_scan < len(c.verify_scan):
+            err = wrap_angle(self.goal_yaw + c.verify_scan[self.verify_scan] * TURN_ANGLE - self.pose.yaw)
             if abs(err) > TURN_ANGLE / 2:
                 return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+            self.verify_scan += 1  # looked along this heading (this step's match failed): the next one
         self._reject_goal()
         return Action.TURN_LEFT
 
@@ -311,7 +355,7 @@ class RNRNavAgent:
         self.rejected.append(bad)
         self.voter.forget(bad, self.cfg.reject_radius)
         self.goal_est, self.goal_yaw, self.target, self.plan_cache = None, None, None, None
-        self.verify_steps, self.lm_failures = 0, 0
+        self.verify_steps, self.verify_scan, self.lm_failures = 0, 0, 0
         self.view.mode = "explore"
         self.view.last_mile = "rejected: no match at the estimated goal"
 
@@ -402,6 +446,8 @@ class RNRNavAgent:
                 tm["planning"] = (time.perf_counter() - t0) * 1e3
                 return self._stop_or_verify()
             if self.goal_est is None:
+                if self.view.mode == "candidate":  # an unreachable candidate is not approached again
+                    self.checked.append(self.target.copy())
                 self.visited.append(self.target)
                 self.target = None
             tm["planning"] = (time.perf_counter() - t0) * 1e3

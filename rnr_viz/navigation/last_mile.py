@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 from jaxtyping import Float, UInt8
 
-from rnr_viz.geometry.camera import Intrinsics, unproject
+from rnr_viz.geometry.camera import Intrinsics, project, unproject
 from rnr_viz.geometry.transforms import Pose2D, T_agent_cam, wrap_angle
 
 
@@ -53,12 +53,20 @@ class LastMileConfig:
     """SIFT features per image."""
     seed: int = 0
     """Seeds OpenCV's RNG before RANSAC (deterministic estimates)."""
+    max_tilt_deg: float = 15.0
+    """Largest angle between the two cameras' vertical axes: the agent's level camera only turns about the vertical,
+    so a pose tilted more is a wrong PnP solution (in two false-STOP test episodes: 18 to 178 deg, i.e. flipped;
+    true estimates: median 1.2 deg, 99th percentile 11.5 deg within 0.5 m of the goal, 206 views; 22 deg within
+    3 m, 68 views; ``benchmarks/diagnostics/near_check.py``). 180 disables the check (other cameras' goal images)."""
     near_distance: float = 0.5
     """Consistency check: an estimate closer than this (metres) and turned less than ``near_angle_deg`` ..."""
     near_angle_deg: float = 15.0
     """... must come with near-identical images (repetitive textures give such degenerate 'identity' poses)."""
     max_near_difference: float = 20.0
-    """Largest mean absolute grey-level difference (0-255) accepted for such a near-identity estimate."""
+    """Largest mean absolute grey-level difference (0-255) accepted for such a near-identity estimate, between the
+    current view warped into the goal camera by the estimated pose (``warped_difference``, with the goal depth) and
+    the goal image. Comparing the raw images instead rejected 54 % of true estimates 0-0.5 m from the goal (their
+    raw difference: median 20.9, 95th percentile 29.7; warped: 7.1 / 13.0; ``benchmarks/diagnostics/near_check.py``)."""
 
 
 @dataclass
@@ -141,7 +149,11 @@ class GoalMatcher:
                                       f"{res.agree_3d} matches agree in 3-D < {need}", agree_3d=res.agree_3d)
         if res.ok and res.distance < self.cfg.near_distance:
             angle = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(res.R_goal_cur)) - 1.0) / 2.0))))
-            diff = float(np.abs(_gray(rgb, 1.0).astype(np.float32) - self._goal_gray).mean())
+            gray = _gray(rgb, 1.0).astype(np.float32)
+            if self._goal_depth is None:  # no goal depth: the images compared as they are
+                diff = float(np.abs(gray - self._goal_gray).mean())
+            else:  # the current view warped into the goal camera by the estimated pose, then compared
+                diff, _ = warped_difference(res, gray, depth, self._goal_gray, self._goal_depth, self.K)
             if angle < self.cfg.near_angle_deg and diff > self.cfg.max_near_difference:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"near-identity pose but images differ ({diff:.0f} grey levels)")
@@ -177,7 +189,11 @@ def solve_goal_pose(cur_uv: Float[np.ndarray, "M 2"], goal_uv: Float[np.ndarray,
     if not ok or n_in < cfg.min_inliers:
         return LastMileResult(False, n, n_in, f"{n_in} inliers < {cfg.min_inliers}")
     R, _ = cv2.Rodrigues(rvec)
-    centre = -R.T @ tvec.reshape(3)
+    t = tvec.reshape(3)
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, float(R[1, 1])))))
+    if tilt > cfg.max_tilt_deg:
+        return LastMileResult(False, n, n_in, f"pose tilted {tilt:.0f} deg (the camera only turns about the vertical)")
+    centre = -R.T @ t
     res = LastMileResult(True, n, n_in, "ok", centre, R)
     if res.distance >= cfg.max_distance:
         return LastMileResult(False, n, n_in, f"distance {res.distance:.2f} m >= {cfg.max_distance}", centre, R)
@@ -202,6 +218,42 @@ def agreement_3d(res: LastMileResult, cur_uv: Float[np.ndarray, "M 2"], goal_uv:
     R = res.R_goal_cur
     moved = unproject(K, cur_uv[keep], dc[keep]) @ R.T - R @ res.goal_cam
     return int((np.linalg.norm(moved - unproject(K, goal_uv[keep], dg[keep]), axis=1) < max_residual).sum())
+
+
+def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"],
+                      goal_gray: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                      stride: int = 2, depth_tolerance: float = 0.15) -> tuple[float, float]:
+    """Photometric check of a PnP pose: the current view's pixels (every ``stride``-th, valid depth) moved into the
+    goal camera by (R, t = -R c), compared with the goal image where the goal depth agrees (not occluded).
+
+    Returns (mean absolute grey-level difference over the compared pixels, fraction of the sampled pixels compared);
+    (inf, 0) when nothing lands in the goal view.
+    """
+    if res.R_goal_cur is None or res.goal_cam is None:
+        return float("inf"), 0.0
+    H, W = depth.shape
+    v, u = np.mgrid[0:H:stride, 0:W:stride]
+    v, u = v.ravel(), u.ravel()
+    d = depth[v, u].astype(np.float64)
+    ok = (d > 0) & np.isfinite(d)
+    n_all = max(1, len(d))
+    uv = np.stack([u[ok] + 0.5, v[ok] + 0.5], -1)
+    R = res.R_goal_cur
+    p_goal = unproject(K, uv, d[ok]) @ R.T - R @ res.goal_cam
+    z = p_goal[:, 2]
+    front = z > 0.05
+    guv, _ = project(K, p_goal[front])
+    gu, gv = np.floor(guv[:, 0]).astype(np.int64), np.floor(guv[:, 1]).astype(np.int64)
+    inside = (gu >= 0) & (gu < W) & (gv >= 0) & (gv < H)
+    src = np.flatnonzero(front)[inside]
+    gu, gv = gu[inside], gv[inside]
+    gd = goal_depth[gv, gu]
+    visible = (gd > 0) & (np.abs(gd - z[src]) < depth_tolerance * np.maximum(1.0, z[src]))
+    if not visible.any():
+        return float("inf"), 0.0
+    cur = gray[v[ok][src[visible]], u[ok][src[visible]]].astype(np.float64)
+    goal = goal_gray[gv[visible], gu[visible]].astype(np.float64)
+    return float(np.abs(cur - goal).mean()), float(visible.sum()) / n_all
 
 
 def goal_yaw_in_map(result: LastMileResult, pose: Pose2D) -> float:

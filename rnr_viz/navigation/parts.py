@@ -141,7 +141,8 @@ class AgentView:
 
     step: int = 0
     mode: str = "idle"
-    """"spin", "explore", "last_mile", "verify" (checking a goal estimate before STOP), "recover" or "stop"."""
+    """"spin", "explore", "candidate" (walking to an unconfirmed goal estimate), "last_mile", "verify" (checking a
+    goal estimate before STOP), "recover" or "stop"."""
     action: int = -1
     pose: Pose2D = field(default_factory=Pose2D.identity)
     """Estimated agent pose in the map frame."""
@@ -163,6 +164,6 @@ class AgentView:
     path_xz: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     stop_prob: float | None = None
     last_mile: str = "inactive"
-    """"inactive", or the latest matcher outcome ("ok ..." / failure reason)."""
+    """"inactive" (the F_stop gate is closed this step), or this step's matcher outcome ("ok ..." / failure reason)."""
     goal_estimate_xz: np.ndarray | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)

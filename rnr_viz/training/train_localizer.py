@@ -19,7 +19,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from rnr_viz.model.localizer import Localizer, LocalizerConfig, decode, localization_loss, save_localizer
+from rnr_viz.model.localizer import (Localizer, LocalizerConfig, decode, load_localizer, localization_loss,
+                                     save_localizer)
 from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
 from rnr_viz.training.common import plot_curves, read_jsonl, seed_everything
 from rnr_viz.training.loc_data import LocBatch, LocDataConfig, LocSampler, concat_batches, yaw_error
@@ -68,6 +69,9 @@ class LocalizerTrainConfig:
     """Use only the first N scenes of each split (0 = all)."""
     model: LocalizerConfig = field(default_factory=LocalizerConfig)
     """Architecture."""
+    init_from: str = ""
+    """Start from these F_loc weights (``localizer_*.pt``; same layers required, ``support_dilation`` may differ):
+    a longer second run continues a shipped model with a fresh optimiser (a resumed ``out_dir`` takes precedence)."""
 
 
 def load_frozen_autoencoder(path: str) -> RNRMap:
@@ -123,6 +127,15 @@ def save_state(path: Path, loc: Localizer, opt: torch.optim.Optimizer, step: int
     tmp.replace(path)
 
 
+def init_weights_from(loc: Localizer, path: str | Path) -> None:
+    """Copy another F_loc checkpoint's weights into ``loc``; ValueError when the layers differ."""
+    src = load_localizer(path)
+    if set(src.state_dict()) != set(loc.state_dict()) or any(
+            v.shape != loc.state_dict()[k].shape for k, v in src.state_dict().items()):
+        raise ValueError(f"{path}: its layers differ from the configured F_loc; cannot initialise from it")
+    loc.load_state_dict(src.state_dict())
+
+
 def load_state(path: Path, loc: Localizer, opt: torch.optim.Optimizer, rng: np.random.Generator,
                cfg: LocalizerTrainConfig) -> int:
     """Restore a training checkpoint in place; returns its step. ValueError when architecture or variant differ."""
@@ -147,6 +160,8 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
     out.mkdir(parents=True, exist_ok=True)
     rng = seed_everything(cfg.seed)
     loc = Localizer(cfg.model)
+    if cfg.init_from:
+        init_weights_from(loc, cfg.init_from)
     opt = torch.optim.Adam(loc.parameters(), lr=cfg.lr)
     train_s, val_s = samplers or make_samplers(cfg, load_frozen_autoencoder(cfg.autoencoder))
     cell = train_s.model.cfg.map.cell_size

@@ -1,5 +1,6 @@
 """F_dec: shapes, empty map renders empty, bilinear lookup, gradient w.r.t. the camera pose."""
 
+import pytest
 import torch
 import torch.nn.functional as F
 
@@ -108,3 +109,53 @@ def test_bf16_display_render_is_close_to_float32():
         rgb16, d16, _ = r.render_image(lat, cnt, T, K, bf16=True)
     assert rgb16.dtype == torch.float32
     assert (rgb32 - rgb16).abs().max() < 0.05 and (d32 - d16).abs().mean() < 0.05
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch's own, raised while compiling
+def test_compiled_field_renders_like_the_eager_one():
+    """torch.compile'd field: the same image without gradient; gradient calls (tracking) stay eager."""
+    r = _renderer()
+    lat, cnt = _room_map()
+    K = Intrinsics.from_hfov(16, 16)
+    T = pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5]))
+    with torch.no_grad():
+        rgb0, d0, _ = r.render_image(lat, cnt, T, K)
+    if not r.compile_field():
+        pytest.skip("torch.compile does not work on this machine (no C++ compiler?); the eager field is used")
+    assert r._compiled_field is not None
+    with torch.no_grad():
+        rgb1, d1, _ = r.render_image(lat, cnt, T, K)
+    assert torch.allclose(rgb0, rgb1, atol=1e-4) and torch.allclose(d0, d1, atol=1e-4)
+    p = torch.tensor([0.1, 0.2, 0.5], requires_grad=True)
+    out = r.render_pixels(lat, cnt, pose2d_to_cam_torch(p), K, torch.arange(0, 256, 7))
+    out.depth.sum().backward()
+    assert p.grad is not None and torch.isfinite(p.grad).all()
+
+
+def test_compile_failure_keeps_the_eager_field(monkeypatch, caplog):
+    def broken(*a, **k):
+        raise RuntimeError("no compiler")
+
+    monkeypatch.setattr(torch, "compile", broken)
+    r = _renderer()
+    assert r.compile_field() is False and r._compiled_field is None
+    assert "keeping the eager field" in caplog.text
+    lat, cnt = _room_map()
+    with torch.no_grad():
+        rgb, _, _ = r.render_image(lat, cnt, pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5])),
+                                   Intrinsics.from_hfov(8, 8))
+    assert rgb.shape == (8, 8, 3)
+
+
+def test_a_compiled_field_that_fails_later_falls_back(caplog):
+    r = _renderer()
+
+    def fails(pm, p):
+        raise RuntimeError("recompile failed")
+
+    r._compiled_field = fails
+    lat, cnt = _room_map()
+    with torch.no_grad():
+        rgb, _, _ = r.render_image(lat, cnt, pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5])),
+                                   Intrinsics.from_hfov(8, 8))
+    assert rgb.shape == (8, 8, 3) and r._compiled_field is None and "eager field" in caplog.text

@@ -1,5 +1,7 @@
 """The RNR-Map navigation agent end to end in the box room (random-init RNR-Map, no F_loc), and its F_stop gate."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -49,7 +51,7 @@ def test_episode_reaches_goal(setup):
 
 def test_fstop_gate_and_view(setup):
     sim, ep, model = setup
-    closed = RNRNavAgent(model, NavAgentConfig(spin_steps=4), stop_prob_fn=lambda m, p, q: 0.0)
+    closed = RNRNavAgent(model, NavAgentConfig(spin_steps=4, match_every=0), stop_prob_fn=lambda m, p, q: 0.0)
     recs = list(step_episode(sim, closed, ep, default_measures(max_steps=15), max_steps=15))
     assert closed.view.last_mile == "inactive" and closed.view.stop_prob == 0.0  # the gate never opened
     assert recs[-1].action != Action.STOP
@@ -73,10 +75,11 @@ class _FixedProb:
 def test_fstop_gate_uses_the_checkpoints_threshold(setup, threshold, opens):
     """NavAgentConfig.stop_threshold None: the gate opens at the stopper's own calibrated threshold."""
     sim, ep, model = setup
-    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=2), stop_prob_fn=_FixedProb(0.3, threshold))
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=2, match_every=0), stop_prob_fn=_FixedProb(0.3, threshold))
     list(step_episode(sim, agent, ep, default_measures(max_steps=4), max_steps=4))
     assert (agent.view.last_mile != "inactive") == opens
-    pinned = RNRNavAgent(model, NavAgentConfig(spin_steps=2, stop_threshold=0.9), stop_prob_fn=_FixedProb(0.3, 0.25))
+    pinned = RNRNavAgent(model, NavAgentConfig(spin_steps=2, stop_threshold=0.9, match_every=0),
+                         stop_prob_fn=_FixedProb(0.3, 0.25))
     list(step_episode(sim, pinned, ep, default_measures(max_steps=4), max_steps=4))
     assert pinned.view.last_mile == "inactive"  # an explicit config threshold wins
 
@@ -148,3 +151,78 @@ def test_unverified_estimate_is_rejected_not_stopped_at(setup):
     agent.matcher = _FakeMatcher(sim, wrong)
     agent.act(recs[-1].obs)
     assert agent.goal_est is None and agent.view.last_mile.startswith("ignored")
+
+
+class _OffHeadingMatcher(_FakeMatcher):
+    """Answers anywhere farther than 0.5 m from the claim; nearer only when the agent looks one turn (10 deg) left
+    of its estimated goal heading (a view along the goal heading itself that happens not to match)."""
+
+    def __init__(self, sim, claim_xz) -> None:
+        super().__init__(sim, claim_xz)
+        self.agent = None
+
+    def estimate(self, rgb, depth):
+        from rnr_viz.geometry.transforms import wrap_angle
+        from rnr_viz.navigation.last_mile import LastMileResult
+
+        a = self.agent
+        near = np.linalg.norm(self.claim - self.sim.pose.xz) <= 0.5
+        if near and (a.goal_yaw is None or abs(wrap_angle(a.pose.yaw - a.goal_yaw - math.radians(10))) > math.radians(5)):
+            return LastMileResult(False, 0, 0, "fake: no match along this heading")
+        return super().estimate(rgb, depth)
+
+
+def test_verification_scans_neighbouring_headings(setup):
+    """At the goal, the view along the estimated goal heading does not match but the one a turn to its left does:
+    the verification looks there and STOPs (it used to reject the true estimate)."""
+    sim, ep, model = setup
+    matcher = _OffHeadingMatcher(sim, ep.goal.xz)
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=4)), matcher)
+    matcher.agent = agent
+    res = run_episode(sim, agent, ep, max_steps=150)
+    assert res.stopped and res.success_habitat == 1.0 and agent.rejected == []
+    strict = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=4, verify_scan=(0,))), matcher)
+    matcher.agent = strict
+    recs = list(step_episode(sim, strict, ep, default_measures(max_steps=res.steps + 5), max_steps=res.steps + 5))
+    assert all(r.action != Action.STOP for r in recs) and len(strict.rejected) >= 1
+
+
+class _CountingMatcher:
+    """Never matches; records the agent steps at which it was asked."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def estimate(self, rgb, depth):
+        from rnr_viz.navigation.last_mile import LastMileResult
+
+        self.calls += 1
+        return LastMileResult(False, 0, 0, "fake: no match")
+
+
+def test_closed_gate_still_matches_every_few_steps(setup):
+    sim, ep, model = setup
+    m = _CountingMatcher()
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2, match_every=4),
+                                      stop_prob_fn=lambda m_, p, q: 0.0), m)
+    list(step_episode(sim, agent, ep, default_measures(max_steps=12), max_steps=12))
+    assert m.calls == 3  # steps 0, 4 and 8
+
+
+def test_a_candidate_estimate_is_approached_then_dropped(setup):
+    """One estimate (a vote candidate) at the goal: the agent walks there; unconfirmed, it is dropped, no STOP."""
+    sim, ep, model = setup
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2, candidate_memory=400)),
+                          _FakeMatcher(sim, ep.goal.xz, answers=1))
+    modes, dist = [], []
+    for r in step_episode(sim, agent, ep, default_measures(max_steps=120), max_steps=120):
+        modes.append(agent.view.mode)
+        dist.append(r.measures["distance_to_goal"])
+        assert r.action != Action.STOP
+    assert "candidate" in modes and agent.goal_est is None
+    assert len(agent.checked) == 1 and np.linalg.norm(ep.start.apply(agent.checked[0]) - ep.goal.xz) < 0.3
+    assert min(dist) < 0.6 and modes[-1] != "candidate"
+    off = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2, approach_candidates=False)),
+                        _FakeMatcher(sim, ep.goal.xz, answers=1))
+    assert all(off.view.mode != "candidate" for _ in step_episode(sim, off, ep, default_measures(max_steps=30),
+                                                                   max_steps=30))

@@ -7,7 +7,8 @@ import pytest
 
 from rnr_viz.geometry.camera import Intrinsics, project
 from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.navigation.last_mile import GoalMatcher, LastMileConfig, LastMileResult, goal_in_map, solve_goal_pose
+from rnr_viz.navigation.last_mile import (GoalMatcher, LastMileConfig, LastMileResult, goal_in_map, solve_goal_pose,
+                                         warped_difference)
 
 
 def _synthetic(n: int, seed: int = 0, outliers: int = 0):
@@ -144,3 +145,53 @@ def test_goal_yaw_in_map():
     res = solve_goal_pose(uv, goal_uv, depth, K)
     assert math.degrees(goal_yaw_in_map(res, Pose2D.identity())) == pytest.approx(-20.0, abs=0.5)
     assert math.degrees(goal_yaw_in_map(res, Pose2D(1.0, 2.0, math.radians(50.0)))) == pytest.approx(30.0, abs=0.5)
+
+
+def _plane_views(offset_x: float):
+    """A textured fronto-parallel wall 2 m ahead, seen by the goal camera and by a current camera whose centre is
+    the goal camera's moved by -offset_x along x (so the goal camera sits at (offset_x, 0, 0) in the current frame)."""
+    K = Intrinsics.from_hfov(64, 64, 90.0)
+    v, u = np.mgrid[0:64, 0:64]
+    x = (u + 0.5 - K.cx) / K.fx * 2.0
+    y = (v + 0.5 - K.cy) / K.fy * 2.0
+
+    def texture(px, py):
+        return 127.5 + 100.0 * np.sin(9.0 * px) * np.cos(7.0 * py)
+
+    depth = np.full((64, 64), 2.0)
+    goal = texture(x, y)
+    cur = texture(x - offset_x, y)  # the current pixel's wall point, in goal-camera x
+    return K, cur, goal, depth
+
+
+def test_warped_difference_separates_right_and_wrong_poses():
+    K, cur, goal, depth = _plane_views(0.3)
+    right = LastMileResult(True, 50, 50, "ok", np.array([0.3, 0.0, 0.0]), np.eye(3))
+    wrong = LastMileResult(True, 50, 50, "ok", np.zeros(3), np.eye(3))  # a degenerate "identity" pose
+    d_right, frac = warped_difference(right, cur, depth, goal, depth, K, stride=1)
+    d_wrong, _ = warped_difference(wrong, cur, depth, goal, depth, K, stride=1)
+    assert d_right < 8.0 and frac > 0.8  # nearest-pixel sampling only
+    assert d_wrong > 40.0
+    occluded = warped_difference(right, cur, depth, goal, depth + 1.0, K)  # the goal sees something else there
+    assert occluded == (float("inf"), 0.0)
+    failed = LastMileResult(False, 0, 0, "no pose")
+    assert warped_difference(failed, cur, depth, goal, depth, K) == (float("inf"), 0.0)
+
+
+def test_a_tilted_pose_is_rejected():
+    """The agent's camera only turns about the vertical: a PnP pose pitched by 30 deg is a wrong solution."""
+    rng = np.random.default_rng(3)
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    pix = rng.choice(128 * 128, 60, replace=False)
+    v, u = np.divmod(pix, 128)
+    uv = np.stack([u + 0.5, v + 0.5], 1)
+    depth = np.zeros((128, 128), np.float32)
+    depth[v, u] = rng.uniform(2.5, 6.0, 60)
+    d = depth[v, u].astype(np.float64)
+    p_cur = np.stack([(uv[:, 0] - K.cx) / K.fx * d, (uv[:, 1] - K.cy) / K.fy * d, d], 1)
+    a = math.radians(30.0)
+    R = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])  # pitch
+    goal_uv, _ = project(K, (p_cur - np.array([0.2, 0.0, 0.5])) @ R.T)
+    res = solve_goal_pose(uv, goal_uv, depth, K)
+    assert not res.ok and "tilted 30 deg" in res.reason
+    assert solve_goal_pose(uv, goal_uv, depth, K, LastMileConfig(max_tilt_deg=180.0)).ok

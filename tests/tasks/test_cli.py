@@ -55,3 +55,16 @@ def test_first_per_split() -> None:
     assert rnr_eval.first_per_split(eps, None) == eps
     with pytest.raises(ValueError):
         rnr_eval.first_per_split(eps, 0)
+
+
+def test_select_ids(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    eps = [SimpleNamespace(episode_id=f"e{i}") for i in range(5)]
+    f = tmp_path / "ids.txt"
+    f.write_text("e3\n# a comment\n\ne1  # why\n")
+    assert [e.episode_id for e in rnr_eval.select_ids(eps, f)] == ["e1", "e3"]  # episode order
+    assert rnr_eval.select_ids(eps, None) == eps
+    f.write_text("e1\nnope\n")
+    with pytest.raises(ValueError, match="1 ids not among"):
+        rnr_eval.select_ids(eps, f)

@@ -63,3 +63,16 @@ def test_cli_end_to_end_and_resume(tmp_path, box_room, tiny_model, make_trajecto
     assert train_main(args) == 0
     steps = [json.loads(l)["step"] for l in (out / "log.jsonl").read_text().splitlines() if '"loss"' in l]
     assert steps == [1, 2, 3]  # resumed from step 2
+    # a second run initialised from the first one's weights (lr 0: its parameters stay the first run's)
+    src = load_localizer(out / "localizer.pt")
+    args2 = list(args)
+    args2[args2.index("--out-dir") + 1] = str(tmp_path / "run2")
+    args2[args2.index("--steps") + 1] = "1"
+    assert train_main(args2 + ["--init-from", str(out / "localizer.pt"), "--lr", "0"]) == 0
+    got = load_localizer(tmp_path / "run2" / "localizer.pt")
+    for (name, a), b in zip(src.named_parameters(), got.parameters()):
+        assert torch.equal(a, b), name
+    with pytest.raises(ValueError, match="layers differ"):  # another architecture cannot be the start
+        train_main(args2[:args2.index("--model.widths")] + ["--model.widths", "8", "16", "8", "--model.feat-dim",
+                   "8", "--threads", "1", "--out-dir", str(tmp_path / "run3"), "--init-from",
+                   str(out / "localizer.pt")])

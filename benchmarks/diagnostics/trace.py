@@ -1,0 +1,30 @@
+"""Per-step trace of the rnr agent on given episodes: mode, last-mile text, true distance, dist to goal_est."""
+import sys, json
+import numpy as np
+from rnr_viz.eval import EvalConfig, SimulatorPool, resolve_scene
+from rnr_viz.tasks.episodes import load_episodes
+from rnr_viz.tasks.runner import step_episode
+from rnr_viz.tasks.measures import default_measures
+from rnr_viz.navigation.nav_factory import make_nav_agent
+import zlib, torch
+torch.set_num_threads(1)
+ids = sys.argv[1].split(",")
+out = sys.argv[2]
+eps = {e.episode_id: e for e in load_episodes("episodes/test.json.gz")}
+cfg = EvalConfig(agent="rnr")
+pool = SimulatorPool(cfg)
+with open(out, "w") as f:
+    for i in ids:
+        ep = eps[i]
+        sim = pool.get(ep.scene_id)
+        sim.reseed([cfg.seed, zlib.crc32(ep.episode_id.encode())])
+        agent = make_nav_agent("rnr")
+        for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
+            v = agent.view
+            ge = agent.goal_est
+            dge = None if ge is None else float(np.linalg.norm(ge - agent.pose.xz))
+            f.write(json.dumps({"ep": i, "t": rec.step, "a": int(rec.action), "mode": v.mode, "lm": v.last_mile,
+                                "p": v.stop_prob, "d": rec.measures["distance_to_goal"], "dge": dge,
+                                "rej": len(agent.rejected)}) + "\n")
+        f.flush()
+        print(i, "done", rec.step, rec.measures["success_habitat"], flush=True)
