@@ -5,6 +5,7 @@ until Ctrl-C; ``main(argv)`` parses the options. The running app is :class:`~rnr
 """
 
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -78,6 +79,10 @@ class AppConfig:
     """Light the 3-D view with viser's HDRI and default lights instead of the baked shade (slow without a GPU)."""
     ambient_intensity: float = 3.0
     """Ambient light intensity of the 3-D view without the environment map (about pi shows the baked colours 1:1)."""
+    compile: bool = False
+    """Compile the decoder's field with torch.compile in a background thread at start-up (map renders and novel
+    views run faster once it is ready; until then, and if it fails, the eager field renders). Needs a C++ compiler
+    and a few tens of seconds of CPU (``python -m rnr_viz.bench render_speed --compile`` measures it)."""
     torch_threads: int = 1
     """Torch CPU threads (the loop, the map render and each browser's novel view run on separate threads)."""
     verbose: bool = False
@@ -152,6 +157,9 @@ def build_app(cfg: AppConfig, scene: SceneMesh | None = None, model: RNRMap | No
     model_note = "RNR-Map: model given by the caller"
     if model is None:
         model, model_note = load_model(cfg)
+    if cfg.compile:
+        threading.Thread(target=model.renderer.compile_field, name="compile-field", daemon=True).start()
+        model_note += "; compiling the decoder field in the background"
     loc_note = "localizer given by the caller"
     if localizer is None:
         localizer, loc_note = load_query_localizer(model, cfg.localizer_weights)

@@ -308,3 +308,20 @@ def test_episode_flag_replays_in_the_recorded_scene(box_room: SceneMesh, rnr_mod
         assert b.drive.step == 2
     finally:
         b.stop()
+
+
+def test_compile_flag_compiles_the_field_in_the_background(box_room: SceneMesh, tmp_path: Path) -> None:
+    import threading
+
+    from rnr_viz.model.rnr_map import RNRMap
+
+    model = RNRMap().eval()
+    started = threading.Event()
+    model.renderer.compile_field = lambda: started.set() or True  # the real compile is tested in tests/model
+    a = build_app(AppConfig(port=0, agent="manual", compile=True, episodes=tmp_path / "none.json.gz"),
+                  scene=box_room, model=model)
+    try:
+        assert started.wait(10.0)
+        assert any("compiling the decoder field" in n for n in a.notes)
+    finally:
+        a.stop()
