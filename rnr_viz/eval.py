@@ -311,7 +311,20 @@ def main(cfg: EvalConfig) -> dict:
     return payload
 
 
-if __name__ == "__main__":
+def cli(argv: list[str] | None = None) -> int:
+    """``python -m rnr_viz.eval``: a bad episode / ids file or agent name prints one error line and returns 2."""
+    import sys
+
     import tyro
 
-    main(tyro.cli(EvalConfig))
+    cfg = tyro.cli(EvalConfig, args=argv)
+    try:
+        main(cfg)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())

@@ -1,7 +1,7 @@
 """Per-step trace of the rnr agent on given episodes: mode, last-mile text, true distance, dist to goal_est."""
 import sys, json
 import numpy as np
-from rnr_viz.eval import EvalConfig, SimulatorPool, resolve_scene
+from rnr_viz.eval import EvalConfig, SimulatorPool
 from rnr_viz.tasks.episodes import load_episodes
 from rnr_viz.tasks.runner import step_episode
 from rnr_viz.tasks.measures import default_measures

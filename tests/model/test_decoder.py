@@ -99,11 +99,13 @@ def test_pose_gradient_finite_nonzero_and_matches_finite_difference():
     assert abs(float(fd) - float(grad[2])) <= 0.05 * abs(float(fd)) + 1e-3
 
 
+def _small_scene():
+    """A renderer, the room map, a 16 x 16 camera and its pose, shared by the display-render tests."""
+    return _renderer(), *_room_map(), Intrinsics.from_hfov(16, 16), pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5]))
+
+
 def test_bf16_display_render_is_close_to_float32():
-    r = _renderer()
-    lat, cnt = _room_map()
-    K = Intrinsics.from_hfov(16, 16)
-    T = pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5]))
+    r, lat, cnt, K, T = _small_scene()
     with torch.no_grad():
         rgb32, d32, _ = r.render_image(lat, cnt, T, K)
         rgb16, d16, _ = r.render_image(lat, cnt, T, K, bf16=True)
@@ -114,10 +116,7 @@ def test_bf16_display_render_is_close_to_float32():
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch's own, raised while compiling
 def test_compiled_field_renders_like_the_eager_one():
     """torch.compile'd field: the same image without gradient; gradient calls (tracking) stay eager."""
-    r = _renderer()
-    lat, cnt = _room_map()
-    K = Intrinsics.from_hfov(16, 16)
-    T = pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5]))
+    r, lat, cnt, K, T = _small_scene()
     with torch.no_grad():
         rgb0, d0, _ = r.render_image(lat, cnt, T, K)
     if not r.compile_field():

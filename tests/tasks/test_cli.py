@@ -68,3 +68,9 @@ def test_select_ids(tmp_path: Path) -> None:
     f.write_text("e1\nnope\n")
     with pytest.raises(ValueError, match="1 ids not among"):
         rnr_eval.select_ids(eps, f)
+
+
+def test_eval_cli_reports_a_bad_ids_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert rnr_eval.cli(["--ids-file", str(tmp_path / "missing.txt"), "--out", str(tmp_path / "o.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and "missing.txt" in err and "Traceback" not in err
