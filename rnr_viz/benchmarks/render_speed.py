@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> dict:
     def rays_fb() -> None:
         p = pose.clone().requires_grad_(True)
         out = r.render_pixels(lat, cnt, pose2d_to_cam_torch(p), K, idx)
-        (out.rgb.mean() + out.depth.mean()).backward()
+        torch.autograd.grad(out.rgb.mean() + out.depth.mean(), [p])  # pose gradient only, as F_track does
 
     g = torch.Generator().manual_seed(0)
     lat_all = torch.nn.functional.normalize(torch.randn(lat.shape, generator=g), dim=0)

@@ -118,6 +118,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--iterations", type=int, default=TrackerConfig.iterations)
     ap.add_argument("--lr", type=float, default=TrackerConfig.lr)
     ap.add_argument("--yaw-scale", type=float, default=TrackerConfig.yaw_scale)
+    ap.add_argument("--observed-only", action=argparse.BooleanOptionalAction, default=TrackerConfig.observed_only,
+                    help="sample only pixels that back-project into observed cells")
+    ap.add_argument("--yaw-scan", type=float, nargs="*", default=list(TrackerConfig.yaw_scan_deg),
+                    help="yaw offsets (deg, both signs) tried without gradients before Adam")
+    ap.add_argument("--w-depth", type=float, default=TrackerConfig.w_depth, help="weight of L1(depth / 10)")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--results-dir", default=None)
@@ -126,7 +131,9 @@ def main(argv: list[str] | None = None) -> dict:
     from rnr_viz.scene.splits import split_seeds
 
     ae = a.autoencoder or str(default_weights_path())
-    tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale))
+    tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale,
+                                      observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
+                                      w_depth=a.w_depth))
     scenes = split_seeds("test")
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

@@ -46,6 +46,12 @@ class TrackerConfig:
     """Depth normaliser and validity limit, metres."""
     min_coverage: float = 0.3
     """Skip tracking when fewer of the sampled pixels land in observed cells."""
+    yaw_scan_deg: tuple[float, ...] = ()
+    """Yaw offsets (degrees, each tried with both signs) rendered without gradients before Adam; Adam starts from the
+    lowest-loss one (the odometry pose included). Empty: start from the odometry pose."""
+    observed_only: bool = False
+    """Sample only pixels whose back-projected point (from the odometry pose) lies in an observed cell: pixels of
+    never-mapped space render as empty whatever the pose, so they only add a pose-independent (or misleading) term."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -75,9 +81,12 @@ class Tracker:
         self.model, self.cfg = model, cfg
         self.generator = torch.Generator().manual_seed(cfg.seed)
 
-    def sample_pixels(self, depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
-        """Flat indices of up to ``pixels`` random pixels with valid depth."""
-        valid = ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1).nonzero().squeeze(1)
+    def sample_pixels(self, depth: Float[torch.Tensor, "H W"], allowed: torch.Tensor | None = None) -> torch.Tensor:
+        """Flat indices of up to ``pixels`` random pixels with valid depth (and ``allowed``, a flat bool mask)."""
+        ok = ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1)
+        if allowed is not None:
+            ok = ok & allowed
+        valid = ok.nonzero().squeeze(1)
         if valid.numel() == 0:
             return valid
         pick = torch.randperm(valid.numel(), generator=self.generator)[: self.cfg.pixels]
@@ -87,6 +96,18 @@ class Tracker:
                  pose_init: Float[torch.Tensor, "3"]) -> tuple[torch.Tensor, float, TrackInfo]:
         """Adam on the pose from ``pose_init``; returns (lowest-loss pose, its loss, info)."""
         cfg = self.cfg
+        scan_losses: list[float] = []
+        if cfg.yaw_scan_deg:
+            with torch.no_grad():
+                rgb, depth = render(pose_init, pix)
+                cands = [(photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth), pose_init)]
+                for deg in cfg.yaw_scan_deg:
+                    for sgn in (1.0, -1.0):
+                        p = pose_init + torch.tensor([0.0, 0.0, sgn * np.deg2rad(deg)], dtype=pose_init.dtype)
+                        rgb, depth = render(p, pix)
+                        cands.append((photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth), p))
+            scan_losses = [float(c[0]) for c in cands]
+            pose_init = min(cands, key=lambda c: float(c[0]))[1]
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
         theta = torch.zeros(3, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=cfg.lr)
@@ -100,23 +121,27 @@ class Tracker:
             losses.append(float(loss.detach()))
             if losses[-1] < best_loss:
                 best_pose, best_loss, best_i = pose.detach().clone(), losses[-1], i
-            if not last:
-                opt.zero_grad()
-                loss.backward()
+            if not last:  # gradient for the pose only: no weight gradients computed or accumulated (~25 % faster)
+                (theta.grad,) = torch.autograd.grad(loss, [theta])
                 opt.step()
-        return best_pose, best_loss, TrackInfo(False, losses[0], best_i, losses)
+        init_loss = scan_losses[0] if scan_losses else losses[0]
+        return best_pose, best_loss, TrackInfo(False, init_loss, best_i, losses)
 
-    def coverage(self, state: MapState, depth: torch.Tensor, pix: torch.Tensor, pose: torch.Tensor,
-                 K: Intrinsics) -> float:
-        """Fraction of the pixels whose back-projected point (from ``pose``) lies in an observed cell."""
+    def observed_mask(self, state: MapState, depth: torch.Tensor, pix: torch.Tensor, pose: torch.Tensor,
+                      K: Intrinsics) -> torch.Tensor:
+        """(len(pix),) bool: the pixel's back-projected point (from ``pose``) lies in an observed cell."""
         m = self.model.cfg.map
         T = pose2d_to_cam_torch(pose)
         p = (camera_rays_torch(K).reshape(-1, 3)[pix] * depth.reshape(-1)[pix, None]) @ T[:3, :3].T + T[:3, 3]
         col = torch.floor(p[:, 0] / m.cell_size + 0.5).long() + m.cells // 2
         row = torch.floor(p[:, 2] / m.cell_size + 0.5).long() + m.cells // 2
         inb = (row >= 0) & (row < m.cells) & (col >= 0) & (col < m.cells)
-        obs = state.counts[row.clamp(0, m.cells - 1), col.clamp(0, m.cells - 1)] > 0
-        return float((inb & obs).float().mean()) if pix.numel() else 0.0
+        return inb & (state.counts[row.clamp(0, m.cells - 1), col.clamp(0, m.cells - 1)] > 0)
+
+    def coverage(self, state: MapState, depth: torch.Tensor, pix: torch.Tensor, pose: torch.Tensor,
+                 K: Intrinsics) -> float:
+        """Fraction of the pixels whose back-projected point (from ``pose``) lies in an observed cell."""
+        return float(self.observed_mask(state, depth, pix, pose, K).float().mean()) if pix.numel() else 0.0
 
     def track(self, state: MapState, rgb: np.ndarray, depth: np.ndarray, pose_init: Float[np.ndarray, "3"]
               ) -> tuple[np.ndarray, float, TrackInfo]:
@@ -126,10 +151,13 @@ class Tracker:
         gt_rgb = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).reshape(-1, 3)
         depth_t = torch.from_numpy(np.asarray(depth, dtype=np.float32))
         K = Intrinsics.from_hfov(*depth_t.shape)
-        pix = self.sample_pixels(depth_t)
         p0 = torch.as_tensor(np.asarray(pose_init, dtype=np.float32))
+        pix = self.sample_pixels(depth_t)
         cov = self.coverage(state, depth_t, pix, p0, K)
-        if cov < self.cfg.min_coverage:
+        if cov >= self.cfg.min_coverage and self.cfg.observed_only:
+            every = torch.arange(depth_t.numel())
+            pix = self.sample_pixels(depth_t, self.observed_mask(state, depth_t, every, p0, K))
+        if cov < self.cfg.min_coverage or pix.numel() == 0:
             return p0.numpy().astype(np.float64), float("nan"), TrackInfo(True, float("nan"), 0, [], cov)
         renderer = self.model.renderer
         pm = renderer.prepare(state.latents, state.counts)

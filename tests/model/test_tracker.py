@@ -83,3 +83,47 @@ def test_tracked_mapper_loop_and_skip_rule(box_room):
     p = mapper.step(obs[1].rgb, obs[1].depth, odo)
     assert mapper.last_info is not None and not mapper.last_info.skipped
     assert math.hypot(p.x - (-0.0), p.z + 0.25) < 0.2 and mapper.steps == 1
+
+
+def test_sample_pixels_respects_allowed_mask():
+    depth = torch.full((32, 32), 2.0)
+    depth[0, :] = 0.0  # invalid row
+    allowed = torch.zeros(32 * 32, dtype=torch.bool)
+    allowed[::3] = True
+    pix = Tracker(None, TrackerConfig(pixels=100)).sample_pixels(depth, allowed)
+    assert pix.numel() == 100 and bool(allowed[pix].all()) and bool((pix >= 32).all())
+    assert Tracker(None).sample_pixels(depth, torch.zeros_like(allowed)).numel() == 0
+
+
+def test_observed_only_tracking_samples_observed_cells_and_no_weight_grads(box_room):
+    torch.manual_seed(0)
+    model = RNRMap(RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))).eval()
+    r = Renderer(box_room, K)
+    start = Pose2D(2.0, 2.0, 0.3)
+    nxt = start.compose(Pose2D.from_odometry(0.0, 0.0, math.radians(30)))  # half the view is new
+    obs0, obs1 = (r.render(p.camera_matrix(box_room.floor_y)) for p in (start, nxt))
+    mapper = TrackedMapper(model, None)
+    mapper.reset(obs0.rgb, obs0.depth)
+    tracker = Tracker(model, TrackerConfig(pixels=1000, iterations=2, observed_only=True))
+    guess = nxt.relative_to(start).as_array()
+    d1 = torch.from_numpy(obs1.depth.astype(np.float32))
+    every = torch.arange(d1.numel())
+    mask = tracker.observed_mask(mapper.state, d1, every, torch.tensor(guess, dtype=torch.float32), K)
+    assert 0.0 < float(mask.float().mean()) < 1.0  # the turn brings unobserved space into view
+    pix = tracker.sample_pixels(d1, mask)
+    assert bool(mask[pix].all())
+    _, _, info = tracker.track(mapper.state, obs1.rgb, obs1.depth, guess)
+    assert not info.skipped and len(info.losses) == 3
+    assert all(p.grad is None for p in model.parameters())  # pose-only gradients
+
+
+def test_yaw_scan_starts_adam_from_the_best_offset():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    pix = torch.arange(0, 32 * 32, 2)
+    gt_rgb, gt_depth = room_render(true, pix)
+    init = true + torch.tensor([0.0, 0.0, math.radians(3.0)])
+    tracker = Tracker(None, TrackerConfig(iterations=0, yaw_scan_deg=(1.5, 3.0)))
+    pose, loss, info = tracker.optimise(room_render, gt_rgb, gt_depth, pix, init)
+    assert abs(float(pose[2] - true[2])) < 1e-5 and loss < 1e-6 < info.init_loss  # the -3 deg candidate is exact
+    no_scan, _, _ = Tracker(None, TrackerConfig(iterations=0)).optimise(room_render, gt_rgb, gt_depth, pix, init)
+    assert torch.equal(no_scan, init)
