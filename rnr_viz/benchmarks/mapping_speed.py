@@ -11,7 +11,8 @@ import torch
 
 from rnr_viz.benchmarks.common import format_table, save_results, time_median
 from rnr_viz.geometry.camera import Intrinsics
-from rnr_viz.model.registration import depth_to_feature_res, fuse
+from rnr_viz.geometry.transforms import pose2d_to_cam_torch
+from rnr_viz.model.registration import depth_to_feature_res, fuse, fuse_frame
 from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
 from rnr_viz.training.common import SyntheticBatchSource
 
@@ -45,22 +46,29 @@ def main(argv: list[str] | None = None) -> dict:
         def enc() -> None:
             model.encode(rgb, depth)
 
-        def reg() -> None:
+        def reg() -> None:  # dense: a local map over all cells, fused over the whole map
             lm, lc = model.register(feat, depth, pose, K)
             fuse(state.latents, state.counts, lm[0], lc[0])
+
+        h, w = feat.shape[-2:]
+        d_feat, K_feat, T = depth_to_feature_res(depth, h, w)[0], K.scaled(h, w), pose2d_to_cam_torch(pose)[0]
+
+        def reg_sparse() -> None:  # what RNRMap.integrate runs: only the frame's cells
+            fuse_frame(state.latents, state.counts, feat[0], d_feat, K_feat, T)
 
         def step() -> None:
             model.integrate(state, rgb[0], depth[0], pose[0], K)
 
         rows = []
-        for name, fn in (("encoder", enc), ("registration + fusion", reg), ("mapping step (encode + register)", step)):
+        for name, fn in (("encoder", enc), ("registration + fusion, dense (whole map)", reg),
+                         ("registration + fusion, frame cells only (used)", reg_sparse),
+                         ("mapping step (encode + register)", step)):
             t = time_median(fn, repeats=args.repeats, warmup=5)
             rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"],
                          "hz": 1e3 / t["median_ms"]})
     full = rows[-1]
     full["vs_authors_cpu"] = AUTHORS_MS / full["median_ms"]
     full["vs_paper_gpu"] = PAPER_GPU_MS / full["median_ms"]
-    _ = depth_to_feature_res  # depth resize is inside register(): nearest-neighbour to 64x64
     table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "vs_authors_cpu", "vs_paper_gpu"])
     save_results("mapping_speed", {"threads": args.threads, "repeats": args.repeats, "weights": weights,
                                    "model": model.cfg.to_dict(), "authors_ms": AUTHORS_MS}, rows, table)

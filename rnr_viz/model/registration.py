@@ -113,3 +113,34 @@ def fuse(
     fused = num / n.clamp(min=1e-12).unsqueeze(-3)
     fused = torch.where((n > 0).unsqueeze(-3), fused, torch.zeros_like(fused))
     return fused, n
+
+
+def fuse_frame(
+    map_: Float[torch.Tensor, "D Hm Wm"],
+    count: Float[torch.Tensor, "Hm Wm"],
+    feat: Float[torch.Tensor, "D h w"],
+    depth: Float[torch.Tensor, "h w"],
+    K_feat: Intrinsics,
+    T_map_cam: Float[torch.Tensor, "4 4"],
+    cell_size: float = 0.25,
+    max_depth: float = 10.0,
+) -> tuple[Float[torch.Tensor, "D Hm Wm"], Float[torch.Tensor, "Hm Wm"]]:
+    """F_reg + F_map of one frame touching only the cells it sees: the same values as
+    ``fuse(map_, count, *register_frame(...))`` (the same equation on the frame's cells; every other cell is copied)
+    without the passes over the whole map. Inputs are not modified (new tensors are returned)."""
+    D, Hm, Wm = map_.shape
+    flat, valid = project_to_cells(depth.unsqueeze(0), K_feat, T_map_cam.unsqueeze(0), Hm, cell_size, max_depth)
+    idx = flat[valid]
+    map_flat, cnt_flat = map_.reshape(D, Hm * Wm), count.reshape(Hm * Wm)
+    if idx.numel() == 0:
+        return map_.clone(), count.clone()
+    cells, inv = torch.unique(idx, return_inverse=True)
+    src = feat.reshape(D, -1).t()[valid]  # (N, D)
+    n_l = torch.bincount(inv, minlength=cells.numel()).to(feat.dtype)  # (U,)
+    m_l = feat.new_zeros(cells.numel(), D).index_add_(0, inv, src) / n_l.unsqueeze(1)  # per-frame cell means
+    n_old = cnt_flat[cells]
+    n = n_old + n_l
+    fused = (m_l * n_l.unsqueeze(1) + map_flat[:, cells].t() * n_old.unsqueeze(1)) / n.unsqueeze(1)  # (U, D)
+    out_map = map_flat.index_copy(1, cells, fused.t().to(map_.dtype))
+    out_cnt = cnt_flat.index_copy(0, cells, n.to(count.dtype))
+    return out_map.view(D, Hm, Wm), out_cnt.view(Hm, Wm)

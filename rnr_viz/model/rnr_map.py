@@ -14,7 +14,7 @@ from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
 from rnr_viz.model.configs import RNRMapConfig
 from rnr_viz.model.decoder import LatentRenderer, RenderOutput
 from rnr_viz.model.encoder import Encoder
-from rnr_viz.model.registration import depth_to_feature_res, fuse, register_frame
+from rnr_viz.model.registration import depth_to_feature_res, fuse_frame, register_frame
 
 CHECKPOINT_FORMAT = 1
 """Version of the checkpoint layout written by :func:`save_checkpoint`."""
@@ -68,9 +68,11 @@ class RNRMap(nn.Module):
     ) -> MapState:
         """One F_map step: encode one frame, register it at ``pose`` and fuse it into ``state``."""
         K = K or Intrinsics.from_hfov(*rgb.shape[-2:])
-        feat = self.encode(rgb.unsqueeze(0), depth.unsqueeze(0))
-        lm, lc = self.register(feat, depth.unsqueeze(0), pose.reshape(1, 3), K)
-        lat, cnt = fuse(state.latents, state.counts, lm[0], lc[0])
+        feat = self.encode(rgb.unsqueeze(0), depth.unsqueeze(0))[0]
+        h, w = feat.shape[-2:]
+        m = self.cfg.map
+        lat, cnt = fuse_frame(state.latents, state.counts, feat, depth_to_feature_res(depth.unsqueeze(0), h, w)[0],
+                              K.scaled(h, w), pose2d_to_cam_torch(pose.reshape(1, 3))[0], m.cell_size, m.max_depth)
         return MapState(lat, cnt)
 
     def build_maps(

@@ -9,7 +9,7 @@ from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
 from rnr_viz.model.configs import EncoderConfig
 from rnr_viz.model.encoder import Encoder
-from rnr_viz.model.registration import fuse, register_frame
+from rnr_viz.model.registration import fuse, fuse_frame, register_frame
 
 
 def test_encoder_shape_and_unit_norm():
@@ -104,3 +104,26 @@ def test_joint_registration_equals_sequential_fuse():
     assert torch.allclose(jm[0], m, atol=1e-6)
     jm.sum().backward()  # differentiable w.r.t. the features
     assert feat.grad is not None and feat.grad.abs().sum() > 0
+
+
+def test_sparse_fuse_frame_equals_dense_register_and_fuse():
+    g = torch.Generator().manual_seed(2)
+    K = Intrinsics.from_hfov(8, 8)
+    feat = torch.randn(3, 4, 8, 8, generator=g)
+    depth = torch.rand(3, 8, 8, generator=g) * 3 + 0.5
+    depth[1, :2] = 0.0  # invalid pixels
+    depth[2, 3, 3] = 50.0  # beyond max_depth
+    T = pose2d_to_cam_torch(torch.tensor([[0, 0, 0], [0.3, -0.2, 0.4], [-0.5, 0.1, -1.0]]))
+    m, n = torch.zeros(4, 32, 32), torch.zeros(32, 32)
+    sm, sn = m, n
+    for i in range(3):
+        lm, lc = register_frame(feat[i : i + 1], depth[i : i + 1], K, T[i : i + 1], cells=32)
+        m, n = fuse(m, n, lm[0], lc[0])
+        old, before = sm, sm.clone()
+        sm, sn = fuse_frame(sm, sn, feat[i], depth[i], K, T[i])
+        assert torch.equal(old, before) and not torch.equal(sm, before)  # a new state; the old one is untouched
+    assert torch.equal(sn, n)
+    assert torch.allclose(sm, m, atol=1e-6) and bool((sm[:, n == 0] == 0).all())
+    # inputs untouched (states are kept by the app's timeline); a frame with no valid depth changes nothing
+    m2, n2 = fuse_frame(sm, sn, feat[0], torch.zeros(8, 8), K, T[0])
+    assert torch.equal(m2, sm) and torch.equal(n2, sn) and m2 is not sm
