@@ -5,6 +5,7 @@
 """
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -33,6 +34,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench mapping_speed")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--results-dir", default=None, help="where the JSON goes (default benchmarks/results)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     model, weights = load_model()
@@ -59,17 +61,33 @@ def main(argv: list[str] | None = None) -> dict:
         def step() -> None:
             model.integrate(state, rgb[0], depth[0], pose[0], K)
 
+        def enc_bf16() -> None:
+            model.encode(rgb, depth, bf16=True)
+
+        def step_bf16() -> None:
+            model.integrate(state, rgb[0], depth[0], pose[0], K, bf16=True)
+
         rows = []
         for name, fn in (("encoder", enc), ("registration + fusion, dense (whole map)", reg),
                          ("registration + fusion, frame cells only (used)", reg_sparse),
-                         ("mapping step (encode + register)", step)):
+                         ("mapping step (encode + register)", step), ("encoder, bf16 autocast (opt-in)", enc_bf16),
+                         ("mapping step, bf16 encoder (opt-in)", step_bf16)):
             t = time_median(fn, repeats=args.repeats, warmup=5)
             rows.append({"stage": name, "median_ms": t["median_ms"], "min_ms": t["min_ms"],
                          "hz": 1e3 / t["median_ms"]})
-    full = rows[-1]
-    full["vs_authors_cpu"] = AUTHORS_MS / full["median_ms"]
-    full["vs_paper_gpu"] = PAPER_GPU_MS / full["median_ms"]
+    for full in (r for r in rows if r["stage"].startswith("mapping step")):
+        full["vs_authors_cpu"] = AUTHORS_MS / full["median_ms"]
+        full["vs_paper_gpu"] = PAPER_GPU_MS / full["median_ms"]
+    with torch.no_grad():  # what the opt-in bf16 encoder changes: per-pixel cosine to the float32 features
+        f32, f16 = model.encode(rgb, depth), model.encode(rgb, depth, bf16=True)
+    cos = (f32 * f16).sum(1)  # both unit norm
+    bf16_diff = {"min_cosine": float(cos.min()), "mean_cosine": float(cos.mean()),
+                 "max_abs_diff": float((f32 - f16).abs().max())}
     table = format_table(rows, ["stage", "median_ms", "min_ms", "hz", "vs_authors_cpu", "vs_paper_gpu"])
+    table += (f"\nbf16 encoder vs float32 (this frame): per-pixel cosine mean {bf16_diff['mean_cosine']:.5f}, "
+              f"min {bf16_diff['min_cosine']:.5f}; max |diff| {bf16_diff['max_abs_diff']:.4f}")
     save_results("mapping_speed", {"threads": args.threads, "repeats": args.repeats, "weights": weights,
-                                   "model": model.cfg.to_dict(), "authors_ms": AUTHORS_MS}, rows, table)
-    return {"rows": rows}
+                                   "model": model.cfg.to_dict(), "authors_ms": AUTHORS_MS,
+                                   "bf16_vs_float32": bf16_diff}, rows, table,
+                 Path(args.results_dir) if args.results_dir else None)
+    return {"rows": rows, "bf16_vs_float32": bf16_diff}

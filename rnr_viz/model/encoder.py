@@ -40,13 +40,16 @@ class Encoder(nn.Module):
         self.to(memory_format=torch.channels_last)
 
     def forward(
-        self, rgb: Float[torch.Tensor, "B 3 H W"], depth: Float[torch.Tensor, "B H W"]
+        self, rgb: Float[torch.Tensor, "B 3 H W"], depth: Float[torch.Tensor, "B H W"], bf16: bool = False
     ) -> Float[torch.Tensor, "B D h w"]:
+        """``bf16``: convolutions under bfloat16 autocast (opt-in, faster on CPUs with AMX; the weights were trained
+        in float32, so features differ slightly: ``python -m rnr_viz.bench mapping_speed`` prints by how much)."""
         if rgb.ndim != 4 or rgb.shape[1] != 3 or depth.shape != (rgb.shape[0], *rgb.shape[2:]):
             raise ValueError(f"expected rgb (B,3,H,W) and depth (B,H,W), got {tuple(rgb.shape)}, {tuple(depth.shape)}")
         d = torch.nan_to_num(depth, nan=0.0).clamp(0.0, self.cfg.max_depth) / self.cfg.max_depth
         x = torch.cat([rgb, d.unsqueeze(1)], 1).contiguous(memory_format=torch.channels_last)
-        x = F.leaky_relu(self.stem(x), 0.2)
-        x = self.block(x)
-        x = self.out(x)
-        return F.normalize(x, dim=1, eps=1e-6).contiguous()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            x = F.leaky_relu(self.stem(x), 0.2)
+            x = self.block(x)
+            x = self.out(x)
+        return F.normalize(x.float(), dim=1, eps=1e-6).contiguous()

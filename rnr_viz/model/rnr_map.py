@@ -42,9 +42,10 @@ class RNRMap(nn.Module):
         self.encoder = Encoder(cfg.encoder)
         self.renderer = LatentRenderer(cfg.decoder, cfg.map)
 
-    def encode(self, rgb: Float[torch.Tensor, "B 3 H W"], depth: Float[torch.Tensor, "B H W"]) -> torch.Tensor:
-        """Per-pixel latents (B, D, H/2, W/2), unit norm."""
-        return self.encoder(rgb, depth)
+    def encode(self, rgb: Float[torch.Tensor, "B 3 H W"], depth: Float[torch.Tensor, "B H W"], bf16: bool = False
+               ) -> torch.Tensor:
+        """Per-pixel latents (B, D, H/2, W/2), unit norm (``bf16``: see :meth:`Encoder.forward`)."""
+        return self.encoder(rgb, depth, bf16)
 
     def register(
         self, feat: Float[torch.Tensor, "B D h w"], depth: Float[torch.Tensor, "B H W"], pose: Float[torch.Tensor, "B 3"],
@@ -64,11 +65,11 @@ class RNRMap(nn.Module):
 
     def integrate(
         self, state: MapState, rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, "H W"],
-        pose: Float[torch.Tensor, "3"], K: Intrinsics | None = None,
+        pose: Float[torch.Tensor, "3"], K: Intrinsics | None = None, bf16: bool = False,
     ) -> MapState:
         """One F_map step: encode one frame, register it at ``pose`` and fuse it into ``state``."""
         K = K or Intrinsics.from_hfov(*rgb.shape[-2:])
-        feat = self.encode(rgb.unsqueeze(0), depth.unsqueeze(0))[0]
+        feat = self.encode(rgb.unsqueeze(0), depth.unsqueeze(0), bf16)[0]
         h, w = feat.shape[-2:]
         m = self.cfg.map
         lat, cnt = fuse_frame(state.latents, state.counts, feat, depth_to_feature_res(depth.unsqueeze(0), h, w)[0],

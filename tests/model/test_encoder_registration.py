@@ -18,6 +18,12 @@ def test_encoder_shape_and_unit_norm():
     f = enc(torch.rand(2, 3, 32, 32), torch.rand(2, 32, 32) * 5)
     assert f.shape == (2, 32, 16, 16)
     assert torch.allclose(f.norm(dim=1), torch.ones(2, 16, 16), atol=1e-5)
+    fb = enc(torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(1)),
+             torch.rand(2, 32, 32, generator=torch.Generator().manual_seed(2)) * 5, bf16=True)
+    f32 = enc(torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(1)),
+              torch.rand(2, 32, 32, generator=torch.Generator().manual_seed(2)) * 5)
+    assert fb.dtype == torch.float32 and torch.allclose(fb.norm(dim=1), torch.ones(2, 16, 16), atol=1e-5)
+    assert float((fb * f32).sum(1).min().detach()) > 0.98 and not torch.equal(fb, f32)  # opt-in bf16: close, not equal
 
 
 def _identity_cam(n: int = 1) -> torch.Tensor:
