@@ -98,16 +98,12 @@ class Tracker:
         cfg = self.cfg
         scan_losses: list[float] = []
         if cfg.yaw_scan_deg:
+            offsets = [0.0] + [sgn * np.deg2rad(deg) for deg in cfg.yaw_scan_deg for sgn in (1.0, -1.0)]
+            cands = [pose_init + torch.tensor([0.0, 0.0, o], dtype=pose_init.dtype) for o in offsets]
             with torch.no_grad():
-                rgb, depth = render(pose_init, pix)
-                cands = [(photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth), pose_init)]
-                for deg in cfg.yaw_scan_deg:
-                    for sgn in (1.0, -1.0):
-                        p = pose_init + torch.tensor([0.0, 0.0, sgn * np.deg2rad(deg)], dtype=pose_init.dtype)
-                        rgb, depth = render(p, pix)
-                        cands.append((photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth), p))
-            scan_losses = [float(c[0]) for c in cands]
-            pose_init = min(cands, key=lambda c: float(c[0]))[1]
+                scan_losses = [float(photometric_loss(*render(p, pix), gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth))
+                               for p in cands]
+            pose_init = cands[int(np.argmin(scan_losses))]
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
         theta = torch.zeros(3, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=cfg.lr)
