@@ -56,6 +56,9 @@ class LocDataConfig:
     """Ground-truth heatmap standard deviation, cells."""
     query_cells: int = 33
     """Side of m_trg, cells."""
+    support_dilation: int = LocalizerConfig.support_dilation
+    """E_gt's support: observed cells grown by this many cells; must equal the trained F_loc's
+    ``support_dilation`` (else the target has mass where the heatmap is -inf and the KL is infinite)."""
 
 
 @dataclass
@@ -155,7 +158,7 @@ class LocSampler:
         counts = cnt.expand(Q, -1, -1)
         return LocBatch(
             map_lat=lat, map_cnt=cnt, map_idx=torch.zeros(Q, dtype=torch.long), q_lat=q_lat, q_cnt=q_cnt,
-            e_gt=gaussian_heatmap(target_t, counts, cfg.sigma, LocalizerConfig.support_dilation), target_rc=target_t,
+            e_gt=gaussian_heatmap(target_t, counts, cfg.sigma, cfg.support_dilation), target_rc=target_t,
             true_xz=torch.tensor(true_xz, dtype=torch.float32),
             yaw=torch.tensor([poses[i].yaw for i in queries], dtype=torch.float32),
         )

@@ -88,7 +88,7 @@ def make_samplers(cfg: LocalizerTrainConfig, model: RNRMap) -> tuple[LocSampler,
     from rnr_viz.training.data import load_trajectories
 
     data = LocDataConfig(variant=cfg.variant, queries_per_map=cfg.queries_per_map, sigma=cfg.sigma,
-                         query_cells=cfg.model.query_cells)
+                         query_cells=cfg.model.query_cells, support_dilation=cfg.model.support_dilation)
     out = []
     for split in ("train", "val"):
         seeds = split_seeds(split)[: cfg.scene_limit or None]
