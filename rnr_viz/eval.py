@@ -21,9 +21,10 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Protocol
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from rnr_viz.navigation.agent import NavAgentConfig
 from rnr_viz.tasks.agents import Agent, GroundTruthStopper, OracleAgent, RandomAgent, RandomConfig
 from rnr_viz.tasks.episodes import Episode, load_episodes
 from rnr_viz.tasks.runner import EpisodeResult, evaluate, result_to_dict, results_table, run_episode
@@ -68,6 +69,9 @@ class EvalConfig:
     """nav F_loc checkpoint (default rnr_viz/weights/localizer_nav.pt; missing = latent score off, logged)."""
     stopper_weights: Path | None = None
     """F_stop checkpoint (default rnr_viz/weights/stopper.pt; missing = last mile tried every step, logged)."""
+    nav: NavAgentConfig = field(default_factory=NavAgentConfig)
+    """Thresholds of the navigation agents (``--nav.*`` flags, e.g. ``--nav.no-latent-look``); the ablation
+    variants then set their own exploration mode on top."""
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,8 @@ def _nav_agent(variant: str) -> Callable[[object, EvalConfig], Agent]:
     def make(sim, cfg: EvalConfig) -> Agent:
         from rnr_viz.navigation.nav_factory import make_nav_agent
 
-        return make_nav_agent(variant, cfg.weights, cfg.localizer_weights, cfg.stopper_weights, cfg.noise, cfg.seed)
+        return make_nav_agent(variant, cfg.weights, cfg.localizer_weights, cfg.stopper_weights, cfg.noise, cfg.seed,
+                              cfg=cfg.nav)
 
     return make
 

@@ -78,7 +78,10 @@ def main(argv: list[str] | None = None) -> dict:
     old = replace(base, ratio=0.8, contrast_threshold=0.04, n_features=500)
     settings = {"previous (SIFT ct 0.04, ratio 0.8, no 3-D check)": (old, False),
                 "SIFT ct 0.01, ratio 0.85, no 3-D check": (base, False),
-                "default: SIFT ct 0.01, ratio 0.85, 3-D check": (base, True)}
+                "default: SIFT ct 0.01, ratio 0.85, 3-D check": (base, True),
+                "relaxed (F_loc-corroborated looks): 12 matches / 12 inliers, 3-D check":
+                    (replace(base, min_matches=12, min_inliers=12), True),
+                "8 matches / 8 inliers, 3-D check": (replace(base, min_matches=8, min_inliers=8), True)}
     rows = {name: _run(pairs, c, d) for name, (c, d) in settings.items()}
     table = format_table([{"setting": k, **v} for k, v in rows.items()])
     save_results("last_mile", dict(cfg.__dict__), rows, table)

@@ -12,14 +12,16 @@ Everything is in the episode's map frame (anchored at the start pose); the agent
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 import torch
+from scipy import ndimage
 
 from rnr_viz.conventions import FORWARD_STEP, TURN_ANGLE
 from rnr_viz.geometry.camera import Intrinsics
+from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.exploration import ExplorationConfig, exploration_scores, latent_scores, select_node
@@ -95,6 +97,29 @@ class NavAgentConfig:
     """Consecutive matcher failures that end the last mile (when farther than ``lastmile_keep_radius``)."""
     lastmile_keep_radius: float = 1.5
     """Within this of the goal estimate the last mile continues despite failures, metres."""
+    latent_look: bool = True
+    """Our addition: walk to the nav F_loc heatmap's peak (smoothed by ``exploration.latent_sigma``) and look along
+    the heading F_loc reads for the goal camera there, matching every step (``look_scan``). Traced failures passed
+    within 0.4 m of their goal facing elsewhere (too few keypoint matches) while the heatmap already peaked there
+    (benchmarks/diagnostics/latent_peak.py). Off in the exploration-only ablation (no latent score)."""
+    look_min_mass: float = 0.3
+    """Least heatmap probability within 1 m of the peak for a look."""
+    look_max: int = 6
+    """Looks per episode."""
+    look_dedupe: float = 1.0
+    """A peak this close to an earlier look (or a rejected / checked estimate) is not looked at again, metres."""
+    look_reach: float = 0.75
+    """The look's scan starts this close to the peak, metres (or where the approach ends: timeout, unreachable)."""
+    look_scan: tuple[int, ...] = (0, 2, -2, 4, -4)
+    """Headings looked along, in turns (10 deg) from F_loc's goal heading."""
+    corroborated_inliers: int = 12
+    """Our addition: a keypoint estimate with fewer than ``last_mile.min_inliers`` (20) but at least this many
+    matches and inliers counts when it puts the goal within ``corroborate_radius`` of the nav F_loc heatmap's peak
+    (two independent estimates agree). On the last-mile benchmark's 160 pairs 12 accepted 75 (73 within 0.5 m,
+    2 false) against 66 (65, 1 false) at 20; in a traced failure the agent stood 0.6 m from its goal, facing it,
+    with 13-18 inliers. ``last_mile.min_inliers`` (or more) disables it."""
+    corroborate_radius: float = 1.0
+    """Largest distance between such an estimate and the heatmap's peak, metres."""
     stuck_collisions: int = 3
     """Collisions in a row that trigger a recovery manoeuvre."""
     stuck_window: int = 40
@@ -107,6 +132,21 @@ class NavAgentConfig:
     """Planning window margin around the touched cells, metres."""
     seed: int = 0
     """Seed of the recovery turns' direction choices."""
+
+
+@dataclass
+class LatentLook:
+    """A look at the nav F_loc heatmap's peak (``NavAgentConfig.latent_look``)."""
+
+    xz: np.ndarray
+    """Peak, map frame, metres."""
+    yaw: float
+    """F_loc's goal-camera heading there, map frame, radians."""
+    since: int
+    """Agent step the look began."""
+    scanning: bool = False
+    scan: int = 0
+    """Index into ``look_scan``."""
 
 
 class RNRNavAgent:
@@ -153,6 +193,9 @@ class RNRNavAgent:
         self.target_since = 0
         self.visited: list[np.ndarray] = []
         self.checked: list[np.ndarray] = []  # candidates approached without confirmation
+        self.look: LatentLook | None = None
+        self.looked: list[np.ndarray] = []
+        self.latent_peak: tuple[np.ndarray, float, float, int] | None = None  # (xz, yaw, mass within 1 m, step)
         self.goal_est: np.ndarray | None = None
         self.lm_failures = 0
         self.fstop_run = 0
@@ -239,10 +282,58 @@ class RNRNavAgent:
             self.target = self.goal_est
         elif cand is not None and self._approach(cand):
             self.view.mode = "candidate"
+            self._end_look()
         else:
+            action = self._look(tm)
+            if action is not None:
+                return action
             self.view.mode = "explore"
             self._choose_target(tm)
         return self._follow(tm)
+
+    # ------------------------------------------------------------------------------------------------ latent look
+    def _look(self, tm: dict) -> Action | None:
+        """The look's next action (approach the peak, then turn along the scan headings), or None (no look)."""
+        c = self.cfg
+        if self.look is None:
+            self.look = self._new_look()
+            if self.look is None:
+                return None
+            self.target, self.target_since, self.plan_cache = self.look.xz.copy(), self.t, None
+        lk = self.look
+        self.view.mode = "look"
+        if not lk.scanning:
+            near = np.linalg.norm(lk.xz - self.pose.xz) < c.look_reach
+            gone = self.target is None or not np.array_equal(self.target, lk.xz)  # unreachable / dropped
+            if near or gone or self.t - lk.since > c.target_timeout:
+                lk.scanning = True
+            else:
+                return self._follow(tm)
+        while lk.scan < len(c.look_scan):
+            err = wrap_angle(lk.yaw + c.look_scan[lk.scan] * TURN_ANGLE - self.pose.yaw)
+            if abs(err) > TURN_ANGLE / 2:
+                return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+            lk.scan += 1  # this heading's view was matched at this step (the gate is open while looking)
+        self._end_look()
+        return None
+
+    def _new_look(self) -> LatentLook | None:
+        c = self.cfg
+        if not c.latent_look or self.t < c.spin_steps or self.latent_peak is None or len(self.looked) >= c.look_max:
+            return None
+        xz, yaw, mass, t_peak = self.latent_peak
+        if self.t - t_peak > c.explore_every or mass < c.look_min_mass:
+            return None
+        if any(np.linalg.norm(xz - q) < c.look_dedupe for q in self.looked + self.rejected + self.checked):
+            return None
+        return LatentLook(xz.copy(), yaw, self.t)
+
+    def _end_look(self) -> None:
+        if self.look is not None:
+            self.looked.append(self.look.xz)
+            if self.target is not None and np.array_equal(self.target, self.look.xz):
+                self.target = None
+            self.look = None
 
     def _candidate(self) -> np.ndarray | None:
         """The latest vote candidate worth approaching (``approach_candidates``), else None."""
@@ -289,12 +380,13 @@ class RNRNavAgent:
             return True
         thr = c.stop_threshold if c.stop_threshold is not None else float(getattr(self.stop_prob_fn, "threshold", 0.5))
         periodic = c.match_every > 0 and self.t % c.match_every == 0
-        gate = self.goal_est is not None or p is None or p >= thr or periodic or self._candidate() is not None
+        gate = (self.goal_est is not None or p is None or p >= thr or periodic or self._candidate() is not None
+                or self.look is not None)
         if not gate:
             self.view.last_mile = "inactive"  # not the stale outcome of a match made steps ago
             return False
         t0 = time.perf_counter()
-        res = self.matcher.estimate(obs.rgb, obs.depth)
+        res = self._match(obs)
         tm["last_mile"] = (time.perf_counter() - t0) * 1e3
         if res.ok:
             self._take_estimate(goal_in_map(res, self.pose), goal_yaw_in_map(res, self.pose), res)
@@ -309,6 +401,22 @@ class RNRNavAgent:
         if self.goal_est is None:
             return False
         return float(np.linalg.norm(self.goal_est - self.pose.xz)) < c.stop_radius
+
+    def _match(self, obs: Observation):
+        """The matcher's estimate; one with ``corroborated_inliers`` .. ``min_inliers`` inliers only when it agrees
+        with the nav F_loc heatmap's peak (``corroborate_radius``)."""
+        c = self.cfg
+        strict = c.last_mile.min_inliers
+        if self.latent_peak is None or c.corroborated_inliers >= strict:
+            return self.matcher.estimate(obs.rgb, obs.depth)
+        res = self.matcher.estimate(obs.rgb, obs.depth, min_inliers=c.corroborated_inliers)
+        if res.ok and res.inliers < strict:
+            gap = float(np.linalg.norm(goal_in_map(res, self.pose) - self.latent_peak[0]))
+            if gap > c.corroborate_radius:
+                return replace(res, ok=False, reason=f"{res.inliers} inliers < {strict} "
+                                                     f"({gap:.1f} m from the F_loc peak)")
+            res = replace(res, reason=f"{res.inliers} inliers, F_loc-corroborated")
+        return res
 
     def _take_estimate(self, est: np.ndarray, yaw: float, res) -> None:
         """A successful match: refine the committed goal, or vote (and commit once enough estimates agree)."""
@@ -417,6 +525,7 @@ class RNRNavAgent:
             t1 = time.perf_counter()
             heat = self.latent_score_fn(self.map_state, self.query)
             lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
+            self._record_peak(heat)
             tm["localization"] = (time.perf_counter() - t1) * 1e3
         cand = d >= c.exploration.reach_radius
         for v in self.visited:
@@ -426,6 +535,20 @@ class RNRNavAgent:
         self.view.scores = {"exploration": sc.exploration, "inv_distance": sc.inv_distance, "latent": sc.latent,
                             "total": sc.total}
         return None if sc.chosen < 0 else g.nodes[sc.chosen]
+
+    def _record_peak(self, heat: np.ndarray) -> None:
+        """Store the heatmap's smoothed peak, its mass within 1 m and F_loc's heading (for ``latent_look``)."""
+        yaw = getattr(self.latent_score_fn, "last_yaw", None)
+        if yaw is None:
+            self.latent_peak = None
+            return
+        cs = self.model.cfg.map.cell_size
+        h = np.nan_to_num(np.asarray(heat, np.float64), nan=0.0, neginf=0.0, posinf=0.0)
+        hs = ndimage.gaussian_filter(h, self.cfg.exploration.latent_sigma / cs, mode="constant")
+        rc = np.array(np.unravel_index(int(hs.argmax()), hs.shape))
+        xz = cell_to_map_xz(rc, hs.shape[0], cs)
+        near = np.linalg.norm(cell_to_map_xz(np.indices(h.shape).transpose(1, 2, 0), h.shape[0], cs) - xz, axis=-1) <= 1.0
+        self.latent_peak = (xz, float(yaw), float(h[near].sum()), self.t)
 
     # ------------------------------------------------------------------------------------------------ following
     def _follow(self, tm: dict) -> Action:

@@ -13,7 +13,7 @@ apartments (``python -m rnr_viz.bench last_mile``).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -137,13 +137,16 @@ class GoalMatcher:
         ti = np.array([m.trainIdx for m in good])
         return cur_uv[qi], self._goal_uv[ti]
 
-    def estimate(self, rgb: UInt8[np.ndarray, "H W 3"], depth: Float[np.ndarray, "H W"]) -> LastMileResult:
-        """Goal camera pose relative to the current camera from one RGB-D view."""
+    def estimate(self, rgb: UInt8[np.ndarray, "H W 3"], depth: Float[np.ndarray, "H W"],
+                 min_inliers: int | None = None) -> LastMileResult:
+        """Goal camera pose relative to the current camera from one RGB-D view. ``min_inliers`` overrides the
+        configured match and inlier thresholds (``min_matches``, ``min_inliers``) for this call."""
+        cfg = self.cfg if min_inliers is None else replace(self.cfg, min_matches=min_inliers, min_inliers=min_inliers)
         cur_uv, goal_uv = self.match(rgb)
-        res = solve_goal_pose(cur_uv, goal_uv, depth, self.K, self.cfg)
+        res = solve_goal_pose(cur_uv, goal_uv, depth, self.K, cfg)
         if res.ok and self._goal_depth is not None:
             res.agree_3d = agreement_3d(res, cur_uv, goal_uv, depth, self._goal_depth, self.K, self.cfg.max_3d_residual)
-            need = max(self.cfg.min_inliers, math.ceil(self.cfg.min_agree_fraction * res.inliers))
+            need = max(cfg.min_inliers, math.ceil(self.cfg.min_agree_fraction * res.inliers))
             if res.agree_3d < need:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"{res.agree_3d} matches agree in 3-D < {need}", agree_3d=res.agree_3d)

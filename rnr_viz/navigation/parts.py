@@ -76,17 +76,31 @@ def to_tensors(rgb: UInt8[np.ndarray, "H W 3"], depth: Float[np.ndarray, "H W"]
     return r, torch.from_numpy(np.asarray(depth, np.float32).copy())
 
 
-def latent_score_from_localizer(localizer: torch.nn.Module) -> LatentScoreFn:
-    """Wrap an F_loc module ``forward(latents, counts, q_lat, q_cnt) -> out.log_heatmap`` as a :data:`LatentScoreFn`."""
+class LatentScorer:
+    """The nav F_loc as a :data:`LatentScoreFn`; after each call ``last_yaw`` holds the goal camera's yaw (map frame,
+    radians) read from the best query rotation at the heatmap's argmax cell (``decode``'s ``yaw_corr``), or None."""
 
-    def fn(state: MapState, query: QueryMap) -> np.ndarray:
+    def __init__(self, localizer: torch.nn.Module) -> None:
+        self.localizer = localizer
+        self.last_yaw: float | None = None
+
+    def __call__(self, state: MapState, query: QueryMap) -> np.ndarray:
+        from rnr_viz.model.localizer import decode
+
+        self.last_yaw = None
         if not bool((state.counts > 0).any()):
             return np.zeros(tuple(state.counts.shape))
         with torch.no_grad():
-            out = localizer(state.latents[None], state.counts[None], query.latents[None], query.counts[None])
+            out = self.localizer(state.latents[None], state.counts[None], query.latents[None], query.counts[None])
+        if hasattr(out, "corr"):
+            self.last_yaw = float(decode(out)["yaw_corr"][0])
         return out.log_heatmap[0].exp().nan_to_num(0.0).numpy()
 
-    return fn
+
+def latent_score_from_localizer(localizer: torch.nn.Module) -> LatentScorer:
+    """Wrap an F_loc module ``forward(latents, counts, q_lat, q_cnt) -> out.log_heatmap`` as a :data:`LatentScoreFn`
+    (a :class:`LatentScorer`, which also reports the heading)."""
+    return LatentScorer(localizer)
 
 
 class StopperProb:

@@ -193,7 +193,7 @@ class _CountingMatcher:
     def __init__(self) -> None:
         self.calls = 0
 
-    def estimate(self, rgb, depth):
+    def estimate(self, rgb, depth, min_inliers=None):
         from rnr_viz.navigation.last_mile import LastMileResult
 
         self.calls += 1
@@ -226,3 +226,98 @@ def test_a_candidate_estimate_is_approached_then_dropped(setup):
                         _FakeMatcher(sim, ep.goal.xz, answers=1))
     assert all(off.view.mode != "candidate" for _ in step_episode(sim, off, ep, default_measures(max_steps=30),
                                                                    max_steps=30))
+
+
+class _PeakAtGoal:
+    """A LatentScoreFn stand-in (test-only, privileged): a heatmap peaked at the goal's map cell, and the goal
+    camera's map-frame yaw as ``last_yaw`` (like ``parts.LatentScorer``)."""
+
+    def __init__(self, ep) -> None:
+        from rnr_viz.geometry.grid import map_xz_to_cell
+
+        self.goal_m = ep.goal.relative_to(ep.start)
+        self.rc = map_xz_to_cell(self.goal_m.xz)
+        self.last_yaw: float | None = None
+
+    def __call__(self, state, query) -> np.ndarray:
+        h = np.zeros(tuple(state.counts.shape))
+        h[self.rc[0], self.rc[1]] = 1.0
+        self.last_yaw = self.goal_m.yaw + math.radians(40.0)  # a heading the agent does not start with
+        return h
+
+
+def test_latent_look_walks_to_the_peak_and_looks_along_its_heading(setup):
+    """The look: approach the heatmap's peak, turn to F_loc's heading (and the scan's offsets) with the matcher
+    asked every step, then back to exploration; the same peak is not looked at twice."""
+    sim, ep, model = setup
+    lat = _PeakAtGoal(ep)
+    m = _CountingMatcher()
+    cfg = NavAgentConfig(spin_steps=2, match_every=0, look_scan=(0, 2))
+    agent = _with_matcher(RNRNavAgent(model, cfg, latent_score_fn=lat, stop_prob_fn=lambda m_, p, q: 0.0), m)
+    modes, dist, yaws = [], [], []
+    for r in step_episode(sim, agent, ep, default_measures(max_steps=150), max_steps=150):
+        if modes and modes[-1] == "look":  # the pose each look step's decision was made at (the last one included)
+            dist.append(r.measures["euclidean_distance_to_goal"])
+            yaws.append(agent.pose.yaw)
+        modes.append(agent.view.mode)
+    assert "look" in modes and len(agent.looked) == 1
+    assert np.linalg.norm(agent.looked[0] - lat.goal_m.xz) < 0.2
+    assert dist and min(dist) < cfg.look_reach + 0.3  # the scan happened next to the peak
+    turned = [abs(wrap(y - lat.last_yaw)) for y in yaws]
+    assert min(turned) < math.radians(6.0)  # it faced F_loc's heading
+    assert any(abs(wrap(y - lat.last_yaw - math.radians(20.0))) < math.radians(6.0) for y in yaws)  # + 2 turns
+    assert modes[-1] != "look" and modes.count("look") >= 5
+    assert m.calls >= modes.count("look") - 1  # the gate was open while looking (match_every=0, F_stop closed)
+    off = RNRNavAgent(model, NavAgentConfig(spin_steps=2, latent_look=False), latent_score_fn=_PeakAtGoal(ep))
+    assert all(off.view.mode != "look" for _ in step_episode(sim, off, ep, default_measures(max_steps=60),
+                                                              max_steps=60))
+
+
+def wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class _FifteenInliers:
+    """A matcher stand-in whose estimate (the goal 2 m ahead of the camera) has 15 inliers."""
+
+    def __init__(self) -> None:
+        self.asked: list[int | None] = []
+
+    def estimate(self, rgb, depth, min_inliers=None):
+        from rnr_viz.navigation.last_mile import LastMileResult
+
+        self.asked.append(min_inliers)
+        if (min_inliers or 20) > 15:
+            return LastMileResult(False, 15, 15, f"15 inliers < {min_inliers or 20}")
+        return LastMileResult(True, 15, 15, "ok", np.array([0.0, 0.0, 2.0]), np.eye(3))
+
+
+@pytest.mark.parametrize("peak_xz,accepted", [((0.3, -2.0), True), ((3.0, 0.0), False), (None, False)])
+def test_a_weak_estimate_counts_only_next_to_the_latent_peak(setup, peak_xz, accepted):
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig())
+    obs = sim.reset(ep.start)
+    agent.reset(ep, *sim.observe(ep.goal))
+    agent.matcher = _FifteenInliers()
+    agent.latent_peak = None if peak_xz is None else (np.array(peak_xz), 0.0, 0.5, 0)
+    res = agent._match(obs)  # the agent is at the map origin: the estimate puts the goal at (0, -2)
+    assert res.ok == accepted
+    assert agent.matcher.asked == [None] if peak_xz is None else [12]
+    if peak_xz is not None and not accepted:
+        assert "from the F_loc peak" in res.reason
+
+
+def test_latent_scorer_reports_the_heading():
+    from rnr_viz.model.localizer import Localizer, LocalizerConfig
+    from rnr_viz.navigation.parts import LatentScorer, QueryMap
+
+    torch.manual_seed(0)
+    fn = LatentScorer(Localizer(LocalizerConfig(widths=(8, 8, 8))).eval())
+    state = RNRMap().new_map()
+    q = QueryMap(torch.randn(32, 33, 33), torch.ones(33, 33))
+    assert fn(state, q).sum() == 0.0 and fn.last_yaw is None  # nothing mapped yet
+    state.latents[:, 60:70, 60:70] = torch.randn(32, 10, 10)
+    state.counts[60:70, 60:70] = 1.0
+    heat = fn(state, q)
+    assert heat.shape == (128, 128) and abs(heat.sum() - 1.0) < 1e-4
+    assert fn.last_yaw is not None and -math.pi <= fn.last_yaw <= math.pi

@@ -57,3 +57,16 @@ def test_executors():
     assert isinstance(make_executor(1), SerialExecutor) and isinstance(make_executor(2), ProcessExecutor)
     with pytest.raises(ValueError):
         make_executor(0)
+
+
+def test_agent_thresholds_are_cli_flags():
+    """``--nav.*`` reaches the agent the evaluation builds (the look off, a stricter corroboration)."""
+    import tyro
+
+    from rnr_viz.eval import AGENTS
+
+    cfg = tyro.cli(EvalConfig, args=["--agent", "rnr", "--nav.no-latent-look", "--nav.corroborated-inliers", "20"])
+    assert cfg.nav.latent_look is False and cfg.nav.corroborated_inliers == 20
+    agent = AGENTS["rnr_no_latent"].make(None, cfg)
+    assert agent.cfg.latent_look is False and agent.cfg.exploration.mode == "exploration"
+    assert EvalConfig().nav.latent_look is True

@@ -69,6 +69,12 @@ def test_matcher_runs_on_rendered_views(box_room):
     m = GoalMatcher(g.rgb, K)
     cur_uv, goal_uv = m.match(g.rgb)  # the goal view against itself: many identical matches
     assert len(cur_uv) >= 20 and np.allclose(cur_uv, goal_uv, atol=1e-3)
+    n = len(cur_uv)
+    res = m.estimate(g.rgb, g.depth)
+    assert res.ok and res.distance < 0.05
+    strict = m.estimate(g.rgb, g.depth, min_inliers=n + 1)  # the per-call threshold overrides the config's
+    assert not strict.ok and strict.reason == f"{n} matches < {n + 1}"
+    assert m.estimate(g.rgb, g.depth, min_inliers=8).ok and m.cfg.min_inliers == 20  # the config is untouched
 
 
 def _goal_depth_for(uv, goal_uv, depth, c, K):
