@@ -70,7 +70,7 @@ class EvalConfig:
     stopper_weights: Path | None = None
     """F_stop checkpoint (default rnr_viz/weights/stopper.pt; missing = last mile tried every step, logged)."""
     nav: NavAgentConfig = field(default_factory=NavAgentConfig)
-    """Thresholds of the navigation agents (``--nav.*`` flags, e.g. ``--nav.no-latent-look``); the ablation
+    """Thresholds of the navigation agents (``--nav.*`` flags, e.g. ``--nav.latent-look``); the ablation
     variants then set their own exploration mode on top."""
 
 

@@ -97,11 +97,13 @@ class NavAgentConfig:
     """Consecutive matcher failures that end the last mile (when farther than ``lastmile_keep_radius``)."""
     lastmile_keep_radius: float = 1.5
     """Within this of the goal estimate the last mile continues despite failures, metres."""
-    latent_look: bool = True
-    """Our addition: walk to the nav F_loc heatmap's peak (smoothed by ``exploration.latent_sigma``) and look along
-    the heading F_loc reads for the goal camera there, matching every step (``look_scan``). Traced failures passed
-    within 0.4 m of their goal facing elsewhere (too few keypoint matches) while the heatmap already peaked there
-    (benchmarks/diagnostics/latent_peak.py). Off in the exploration-only ablation (no latent score)."""
+    latent_look: bool = False
+    """Our optional addition (off: measured worse): walk to the nav F_loc heatmap's peak (smoothed by
+    ``exploration.latent_sigma``) and look along the heading F_loc reads for the goal camera there, matching every
+    step (``look_scan``). Traced failures passed within 0.4 m of their goal facing elsewhere while the heatmap
+    peaked there (``benchmarks/diagnostics/latent_peak.py``), but in 4 of 5 traced failures the peak never came
+    within 1 m of the goal. With ``corroborated_inliers`` 12, on the first 10 test episodes per split: SR 40.0 % vs
+    46.7 % without (2 gained, 6 lost; 6 false STOPs vs 2; NAVIGATION.md). Never active without a latent score."""
     look_min_mass: float = 0.3
     """Least heatmap probability within 1 m of the peak for a look."""
     look_max: int = 6
@@ -112,12 +114,13 @@ class NavAgentConfig:
     """The look's scan starts this close to the peak, metres (or where the approach ends: timeout, unreachable)."""
     look_scan: tuple[int, ...] = (0, 2, -2, 4, -4)
     """Headings looked along, in turns (10 deg) from F_loc's goal heading."""
-    corroborated_inliers: int = 12
-    """Our addition: a keypoint estimate with fewer than ``last_mile.min_inliers`` (20) but at least this many
-    matches and inliers counts when it puts the goal within ``corroborate_radius`` of the nav F_loc heatmap's peak
-    (two independent estimates agree). On the last-mile benchmark's 160 pairs 12 accepted 75 (73 within 0.5 m,
-    2 false) against 66 (65, 1 false) at 20; in a traced failure the agent stood 0.6 m from its goal, facing it,
-    with 13-18 inliers. ``last_mile.min_inliers`` (or more) disables it."""
+    corroborated_inliers: int = 20
+    """Our optional addition (off at 20 = ``last_mile.min_inliers``): a keypoint estimate with fewer than
+    ``last_mile.min_inliers`` but at least this many matches and inliers counts when it puts the goal within
+    ``corroborate_radius`` of the nav F_loc heatmap's peak. On the last-mile benchmark's 160 pairs 12 accepted 75
+    (73 within 0.5 m, 2 false) against 66 (65, 1 false) at 20, but with the latent look it let in false STOPs
+    (see ``latent_look``); in a traced failure the 13-18-inlier estimates 0.6 m from the goal were tilted, wrong
+    PnP poses."""
     corroborate_radius: float = 1.0
     """Largest distance between such an estimate and the heatmap's peak, metres."""
     stuck_collisions: int = 3

@@ -252,7 +252,7 @@ def test_latent_look_walks_to_the_peak_and_looks_along_its_heading(setup):
     sim, ep, model = setup
     lat = _PeakAtGoal(ep)
     m = _CountingMatcher()
-    cfg = NavAgentConfig(spin_steps=2, match_every=0, look_scan=(0, 2))
+    cfg = NavAgentConfig(spin_steps=2, match_every=0, look_scan=(0, 2), latent_look=True)
     agent = _with_matcher(RNRNavAgent(model, cfg, latent_score_fn=lat, stop_prob_fn=lambda m_, p, q: 0.0), m)
     modes, dist, yaws = [], [], []
     for r in step_episode(sim, agent, ep, default_measures(max_steps=150), max_steps=150):
@@ -268,7 +268,7 @@ def test_latent_look_walks_to_the_peak_and_looks_along_its_heading(setup):
     assert any(abs(wrap(y - lat.last_yaw - math.radians(20.0))) < math.radians(6.0) for y in yaws)  # + 2 turns
     assert modes[-1] != "look" and modes.count("look") >= 5
     assert m.calls >= modes.count("look") - 1  # the gate was open while looking (match_every=0, F_stop closed)
-    off = RNRNavAgent(model, NavAgentConfig(spin_steps=2, latent_look=False), latent_score_fn=_PeakAtGoal(ep))
+    off = RNRNavAgent(model, NavAgentConfig(spin_steps=2), latent_score_fn=_PeakAtGoal(ep))  # the default: off
     assert all(off.view.mode != "look" for _ in step_episode(sim, off, ep, default_measures(max_steps=60),
                                                               max_steps=60))
 
@@ -295,14 +295,14 @@ class _FifteenInliers:
 @pytest.mark.parametrize("peak_xz,accepted", [((0.3, -2.0), True), ((3.0, 0.0), False), (None, False)])
 def test_a_weak_estimate_counts_only_next_to_the_latent_peak(setup, peak_xz, accepted):
     sim, ep, model = setup
-    agent = RNRNavAgent(model, NavAgentConfig())
+    agent = RNRNavAgent(model, NavAgentConfig(corroborated_inliers=12))
     obs = sim.reset(ep.start)
     agent.reset(ep, *sim.observe(ep.goal))
     agent.matcher = _FifteenInliers()
     agent.latent_peak = None if peak_xz is None else (np.array(peak_xz), 0.0, 0.5, 0)
     res = agent._match(obs)  # the agent is at the map origin: the estimate puts the goal at (0, -2)
     assert res.ok == accepted
-    assert agent.matcher.asked == [None] if peak_xz is None else [12]
+    assert agent.matcher.asked == ([None] if peak_xz is None else [12])
     if peak_xz is not None and not accepted:
         assert "from the F_loc peak" in res.reason
 
@@ -321,3 +321,13 @@ def test_latent_scorer_reports_the_heading():
     heat = fn(state, q)
     assert heat.shape == (128, 128) and abs(heat.sum() - 1.0) < 1e-4
     assert fn.last_yaw is not None and -math.pi <= fn.last_yaw <= math.pi
+
+
+def test_weak_estimates_need_the_strict_threshold_by_default(setup):
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig())
+    obs = sim.reset(ep.start)
+    agent.reset(ep, *sim.observe(ep.goal))
+    agent.matcher = _FifteenInliers()
+    agent.latent_peak = (np.array([0.0, -2.0]), 0.0, 0.5, 0)
+    assert not agent._match(obs).ok and agent.matcher.asked == [None]

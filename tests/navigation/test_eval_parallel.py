@@ -65,8 +65,8 @@ def test_agent_thresholds_are_cli_flags():
 
     from rnr_viz.eval import AGENTS
 
-    cfg = tyro.cli(EvalConfig, args=["--agent", "rnr", "--nav.no-latent-look", "--nav.corroborated-inliers", "20"])
-    assert cfg.nav.latent_look is False and cfg.nav.corroborated_inliers == 20
+    cfg = tyro.cli(EvalConfig, args=["--agent", "rnr", "--nav.latent-look", "--nav.corroborated-inliers", "12"])
+    assert cfg.nav.latent_look is True and cfg.nav.corroborated_inliers == 12
     agent = AGENTS["rnr_no_latent"].make(None, cfg)
-    assert agent.cfg.latent_look is False and agent.cfg.exploration.mode == "exploration"
-    assert EvalConfig().nav.latent_look is True
+    assert agent.cfg.latent_look is True and agent.cfg.exploration.mode == "exploration"
+    assert EvalConfig().nav.latent_look is False and EvalConfig().nav.corroborated_inliers == 20
