@@ -177,11 +177,17 @@ def agent_spec(name: str) -> AgentSpec:
     return AGENTS[name]
 
 
+def prepare_episode(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> tuple[object, Agent]:
+    """The episode's simulator, reseeded for it (noise independent of episode order), and a fresh agent: what
+    :func:`run_one` runs, and what diagnostics that trace an evaluated episode step by step start from."""
+    sim = pool.get(episode.scene_id)
+    sim.reseed([cfg.seed, zlib.crc32(episode.episode_id.encode())])
+    return sim, agent_spec(cfg.agent).make(sim, cfg)
+
+
 def run_one(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> EpisodeResult:
     """Evaluate one episode: fetch its scene's simulator, build a fresh agent, run the shared loop."""
-    sim = pool.get(episode.scene_id)
-    sim.reseed([cfg.seed, zlib.crc32(episode.episode_id.encode())])  # noise independent of episode order
-    agent = agent_spec(cfg.agent).make(sim, cfg)
+    sim, agent = prepare_episode(episode, cfg, pool)
     return run_episode(sim, agent, episode, max_steps=cfg.max_steps)
 
 

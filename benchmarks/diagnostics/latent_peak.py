@@ -6,15 +6,14 @@ within 1 m, heading errors (head and best rotation) of the goal yaw."""
 import json
 import math
 import sys
-import zlib
 
 import numpy as np
 import torch
 from scipy import ndimage
 
-from rnr_viz.eval import EvalConfig, SimulatorPool
+from rnr_viz.eval import EvalConfig, SimulatorPool, prepare_episode
 from rnr_viz.model.localizer import decode, load_localizer
-from rnr_viz.navigation.nav_factory import WEIGHTS_DIR, make_nav_agent
+from rnr_viz.navigation.nav_factory import WEIGHTS_DIR
 from rnr_viz.tasks.episodes import load_episodes
 from rnr_viz.tasks.measures import default_measures
 from rnr_viz.tasks.runner import step_episode
@@ -29,9 +28,7 @@ wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi  # noqa: E731
 with open(out, "w") as f:
     for i in ids:
         ep = eps[i]
-        sim = pool.get(ep.scene_id)
-        sim.reseed([cfg.seed, zlib.crc32(ep.episode_id.encode())])
-        agent = make_nav_agent("rnr")
+        sim, agent = prepare_episode(ep, cfg, pool)
         goal_m = ep.goal.relative_to(ep.start)
         for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
             if rec.step % 10:

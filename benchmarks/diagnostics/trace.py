@@ -1,12 +1,11 @@
 """Per-step trace of the rnr agent on given episodes: mode, last-mile text, true distance, dist to goal_est."""
 import sys, json
 import numpy as np
-from rnr_viz.eval import EvalConfig, SimulatorPool
+from rnr_viz.eval import EvalConfig, SimulatorPool, prepare_episode
 from rnr_viz.tasks.episodes import load_episodes
 from rnr_viz.tasks.runner import step_episode
 from rnr_viz.tasks.measures import default_measures
-from rnr_viz.navigation.nav_factory import make_nav_agent
-import zlib, torch
+import torch
 torch.set_num_threads(1)
 ids = sys.argv[1].split(",")
 out = sys.argv[2]
@@ -16,9 +15,7 @@ pool = SimulatorPool(cfg)
 with open(out, "w") as f:
     for i in ids:
         ep = eps[i]
-        sim = pool.get(ep.scene_id)
-        sim.reseed([cfg.seed, zlib.crc32(ep.episode_id.encode())])
-        agent = make_nav_agent("rnr")
+        sim, agent = prepare_episode(ep, cfg, pool)
         for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
             v = agent.view
             ge = agent.goal_est
