@@ -528,7 +528,8 @@ class RNRNavAgent:
             t1 = time.perf_counter()
             heat = self.latent_score_fn(self.map_state, self.query)
             lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
-            self._record_peak(heat)
+            if c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers:  # its only users (off by default)
+                self._record_peak(heat)
             tm["localization"] = (time.perf_counter() - t1) * 1e3
         cand = d >= c.exploration.reach_radius
         for v in self.visited:
