@@ -34,12 +34,12 @@ from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.training.loc_data import yaw_error
 
 
-def make_cases(model: RNRMap, queries: int, data_root: str, seed: int) -> list[TrajectoryCase]:
-    """Test trajectories with ceil(queries / trajectories) held-out queries each."""
+def make_cases(model: RNRMap, queries: int, data_root: str, seed: int, split: str = "test") -> list[TrajectoryCase]:
+    """The split's trajectories with ceil(queries / trajectories) held-out queries each."""
     from rnr_viz.scene.splits import split_seeds
     from rnr_viz.training.data import load_trajectories
 
-    scenes = [(s, load_trajectories(Path(data_root) / "test" / f"apt_{s}")) for s in split_seeds("test")]
+    scenes = [(s, load_trajectories(Path(data_root) / split / f"apt_{s}")) for s in split_seeds(split)]
     n_traj = sum(t.pose.shape[0] for _, t in scenes)
     per = max(1, math.ceil(queries / n_traj))
     rng = np.random.default_rng(seed)

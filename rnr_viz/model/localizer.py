@@ -312,18 +312,50 @@ def localization_loss(
     return loss, {"loss": loss.item(), "kl": kl.item(), "heading_ce": ce.item()}
 
 
-def decode(out: LocalizerOutput, cell_size: float = 0.25) -> dict[str, np.ndarray]:
-    """Argmax cell -> map (x_m, z_m); heading from the head's best bin and from the best rotation at that cell."""
+PEAK_RADIUS = 3
+"""Half-side of the window around the heatmap's argmax whose probability-weighted mean is the position estimate
+(7 x 7 cells). Chosen on the val split (``benchmarks/diagnostics/loc_subcell.py val``; LOCALIZER_CARD.md)."""
+
+
+def subcell_peak(
+    heat: Float[torch.Tensor, "B Hm Wm"], row: torch.Tensor, col: torch.Tensor, radius: int
+) -> Float[torch.Tensor, "B 2"]:
+    """Probability-weighted mean (row, col) over the (2r+1)^2 cells around (row, col), clipped at the map border.
+
+    ``heat`` holds probabilities (cells outside the support are 0, so they carry no weight); radius 0 returns the
+    given cell."""
+    B, H, W = heat.shape
+    out = torch.stack([row, col], 1).to(heat.dtype)
+    if radius <= 0:
+        return out
+    for b in range(B):
+        r0, r1 = max(int(row[b]) - radius, 0), min(int(row[b]) + radius + 1, H)
+        c0, c1 = max(int(col[b]) - radius, 0), min(int(col[b]) + radius + 1, W)
+        w = heat[b, r0:r1, c0:c1]
+        s = w.sum()
+        if s > 0:
+            rr = torch.arange(r0, r1, dtype=heat.dtype)
+            cc = torch.arange(c0, c1, dtype=heat.dtype)
+            out[b, 0] = (w.sum(1) * rr).sum() / s
+            out[b, 1] = (w.sum(0) * cc).sum() / s
+    return out
+
+
+def decode(out: LocalizerOutput, cell_size: float = 0.25, peak_radius: int = PEAK_RADIUS) -> dict[str, np.ndarray]:
+    """Heatmap -> argmax ``cell`` (row, col) and map position ``xz`` (x_m, z_m): the probability-weighted mean over
+    the argmax's (2 peak_radius + 1)^2 window (:func:`subcell_peak`; 0 = the argmax cell centre). Heading from the
+    head's best bin (``yaw``) and from the best rotation at the argmax cell (``yaw_corr``)."""
     B, H, W = out.log_heatmap.shape
     flat = out.log_heatmap.flatten(1).argmax(1)
     row, col = flat // W, flat % W
-    xz = torch.stack([(col - W // 2).float() * cell_size, (row - H // 2).float() * cell_size], 1)
+    rc = subcell_peak(out.log_heatmap.detach().exp(), row, col, peak_radius)
+    xz = torch.stack([(rc[:, 1] - W // 2) * cell_size, (rc[:, 0] - H // 2) * cell_size], 1)
     K, R = out.heading_logits.shape[1], out.corr.shape[1]
     yaw_head = out.heading_logits.argmax(1).float() * (2.0 * math.pi / K)
     best_r = out.corr[torch.arange(B), :, row, col].argmax(1)
     yaw_corr = best_r.float() * (2.0 * math.pi / R)
     wrap = lambda a: torch.remainder(a + math.pi, 2.0 * math.pi) - math.pi  # noqa: E731
-    return {"cell": torch.stack([row, col], 1).numpy(), "xz": xz.numpy(), "yaw": wrap(yaw_head).numpy(),
+    return {"cell": torch.stack([row, col], 1).numpy(), "xz": xz.detach().numpy(), "yaw": wrap(yaw_head).numpy(),
             "yaw_corr": wrap(yaw_corr).numpy()}
 
 
@@ -358,7 +390,7 @@ class LocalizationResult:
     cell: tuple[int, int]
     """Argmax (row, col)."""
     xz: tuple[float, float]
-    """Map-frame (x_m, z_m) of the argmax cell centre, metres."""
+    """Map-frame (x_m, z_m), metres: the heatmap's weighted mean around the argmax (:func:`decode`)."""
     yaw: float
     """Heading from the heading head, radians (map frame)."""
     yaw_corr: float

@@ -104,7 +104,7 @@ def validate(loc: Localizer, val: list[LocBatch], cell_size: float) -> dict[str,
     errs, hd, hc, kls = [], [], [], []
     for b in val:
         out = loc(b.map_lat, b.map_cnt, b.q_lat, b.q_cnt, b.map_idx)
-        d = decode(out, cell_size)
+        d = decode(out, cell_size, peak_radius=0)  # the argmax cell, as in every logged run
         tgt = (b.target_rc.numpy() - b.map_cnt.shape[-1] // 2)[:, ::-1] * cell_size
         errs.append(np.linalg.norm(d["xz"] - tgt, axis=1))
         hd.append(yaw_error(d["yaw"], b.yaw.numpy()))

@@ -9,6 +9,7 @@ import torch
 from rnr_viz.geometry.grid import map_xz_to_cell
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.localizer import (Localizer, LocalizerConfig, correlate_direct, correlate_fft, decode,
+                                     subcell_peak,
                                      gaussian_heatmap, heatmap_support, heading_bin, key_spectrum, load_localizer, localization_loss,
                                      observed_window, save_localizer)
 from rnr_viz.model.query import rotate_all, rotate_grid
@@ -84,7 +85,7 @@ def test_untrained_localizer_is_raw_correlation_and_finds_patch(cfg, yaw_idx):
     counts = torch.ones(1, 64, 64)
     with torch.no_grad():
         out = loc(m[None], counts, q[None], torch.ones(1, N, N))
-    d = decode(out)
+    d = decode(out, peak_radius=0)
     assert tuple(d["cell"][0]) == (r0, c0)
     want = math.radians(10 * yaw_idx)
     assert abs((d["yaw_corr"][0] - want + math.pi) % (2 * math.pi) - math.pi) < 1e-5
@@ -143,3 +144,26 @@ def test_localizer_checkpoint_roundtrip(tmp_path):
     assert all(torch.equal(a, b) for a, b in zip(loc.state_dict().values(), back.state_dict().values()))
     with pytest.raises(FileNotFoundError):
         load_localizer(tmp_path / "missing.pt")
+
+
+def test_subcell_peak_is_the_weighted_mean_of_the_window():
+    heat = torch.zeros(2, 9, 9)
+    heat[0, 4, 4], heat[0, 4, 5] = 0.5, 0.5  # mass split between two cells: half-way
+    heat[1, 0, 0], heat[1, 1, 0], heat[1, 8, 8] = 0.6, 0.2, 0.2  # at the border; a far mode carries no weight
+    row, col = torch.tensor([4, 0]), torch.tensor([4, 0])
+    got = subcell_peak(heat, row, col, 2)
+    assert torch.allclose(got, torch.tensor([[4.0, 4.5], [0.25, 0.0]]))
+    assert torch.equal(subcell_peak(heat, row, col, 0), torch.tensor([[4.0, 4.0], [0.0, 0.0]]))
+
+
+def test_decode_position_uses_the_subcell_peak():
+    logits = torch.full((1, 9, 9), -1e4)
+    logits[0, 4, 4], logits[0, 5, 4] = 0.0, math.log(1 / 3)  # probabilities 3/4 and 1/4
+    from rnr_viz.model.localizer import LocalizerOutput
+
+    out = LocalizerOutput(torch.log_softmax(logits.flatten(1), 1).view(1, 9, 9), torch.zeros(1, 18),
+                          torch.zeros(1, 18, 9, 9))
+    d = decode(out, cell_size=0.25, peak_radius=2)
+    assert tuple(d["cell"][0]) == (4, 4)
+    np.testing.assert_allclose(d["xz"][0], [0.0, 0.25 * 0.25], atol=1e-6)
+    np.testing.assert_allclose(decode(out, peak_radius=0)["xz"][0], [0.0, 0.0])
