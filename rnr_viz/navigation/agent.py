@@ -24,10 +24,11 @@ from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 from rnr_viz.model.rnr_map import RNRMap
+from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gray_image
 from rnr_viz.navigation.exploration import ExplorationConfig, exploration_scores, latent_scores, select_node
 from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
-from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, VoteConfig, goal_in_map,
-                                         goal_yaw_in_map)
+from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
+                                         goal_in_map, goal_yaw_in_map)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
 from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
                                       to_tensors)
@@ -46,6 +47,7 @@ class NavAgentConfig:
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     last_mile: LastMileConfig = field(default_factory=LastMileConfig)
+    direct: DirectAlignConfig = field(default_factory=DirectAlignConfig)
     vote: VoteConfig = field(default_factory=VoteConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
     explorer: Literal["graph", "frontier"] = "graph"
@@ -61,6 +63,13 @@ class NavAgentConfig:
     stop_threshold: float | None = None
     """F_stop probability that opens the last mile; None = the checkpoint's calibrated gate
     (``StopperProb.threshold``: the probability that keeps 95 % of the validation positives; 0.5 without one)."""
+    direct_align: bool = True
+    """Our addition: when the keypoint match fails, align the goal RGB-D view to the current one directly over
+    planar poses (``direct_align``); on the last-mile benchmark's pairs it found goals SIFT + PnP missed
+    (NAVIGATION.md)."""
+    direct_every: int = 2
+    """Direct alignment at most every this many steps while no goal estimate or candidate is pending (every step
+    while one is: confirming and verifying it need a match at that step); it costs ~40-70 ms a call."""
     match_every: int = 4
     """Our addition: while F_stop's gate is closed the last mile is still tried every this many steps (0 = never):
     F_stop misses goals the agent passes (a traced test episode went within 0.1 m of its goal with p <= 0.36)."""
@@ -179,6 +188,8 @@ class RNRNavAgent:
         self.K = Intrinsics.from_hfov(*goal_rgb.shape[:2])
         self.query: QueryMap = build_query(self.model, goal_rgb, goal_depth, self.K)
         self.matcher = GoalMatcher(goal_rgb, self.K, self.cfg.last_mile, goal_depth)
+        self.aligner = (DirectAligner(gray_image(goal_rgb), goal_depth, self.K, self.cfg.direct)
+                        if self.cfg.direct_align else None)
         self.voter = GoalVoter(self.cfg.vote)
         self.goal_yaw: float | None = None
         self.last_ok_step, self.last_ok_distance = -1, float("inf")
@@ -405,7 +416,18 @@ class RNRNavAgent:
             return False
         return float(np.linalg.norm(self.goal_est - self.pose.xz)) < c.stop_radius
 
-    def _match(self, obs: Observation):
+    def _match(self, obs: Observation) -> LastMileResult:
+        """The keypoint estimate, else (``direct_align``) the direct alignment's."""
+        res = self._keypoint_match(obs)
+        pending = self.goal_est is not None or self._candidate() is not None
+        if res.ok or self.aligner is None or not (pending or self.t % max(1, self.cfg.direct_every) == 0):
+            return res
+        a = self.aligner.estimate(gray_image(obs.rgb), obs.depth)
+        if a.ok:
+            return LastMileResult(True, res.matches, 0, f"direct: {a.reason}", a.goal_cam, a.R_goal_cur)
+        return replace(res, reason=f"{res.reason}; direct: {a.reason}")
+
+    def _keypoint_match(self, obs: Observation) -> LastMileResult:
         """The matcher's estimate; one with ``corroborated_inliers`` .. ``min_inliers`` inliers only when it agrees
         with the nav F_loc heatmap's peak (``corroborate_radius``)."""
         c = self.cfg
@@ -431,16 +453,16 @@ class RNRNavAgent:
             self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = est, yaw, 0, None
             self.voter.add(est, self.t)
             self.last_ok_step, self.last_ok_distance = self.t, res.distance
-            self.view.last_mile = f"ok: {res.inliers} inliers, {res.distance:.2f} m"
+            self.view.last_mile = f"ok: {_how(res)}, {res.distance:.2f} m"
             return
         voted = self.voter.add(est, self.t)
         if voted is None:
-            self.view.last_mile = (f"candidate {self.voter.support(est)}/{c.needed}: {res.inliers} inliers, "
+            self.view.last_mile = (f"candidate {self.voter.support(est)}/{c.needed}: {_how(res)}, "
                                    f"{res.distance:.2f} m")
             return
         self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = voted, yaw, 0, None
         self.last_ok_step, self.last_ok_distance, self.verify_steps, self.verify_scan = self.t, res.distance, 0, 0
-        self.view.last_mile = f"ok (confirmed): {res.inliers} inliers, {res.distance:.2f} m"
+        self.view.last_mile = f"ok (confirmed): {_how(res)}, {res.distance:.2f} m"
 
     def _stop_or_verify(self) -> Action:
         """STOP when a match made at this step confirms the goal is near; otherwise turn to the goal heading and look,
@@ -649,3 +671,8 @@ def _nearest_traversable(trav: np.ndarray, rc: np.ndarray, radius: int) -> np.nd
         return np.array([r, c])
     cand = cand + (r0, c0)
     return cand[int(np.argmin(np.linalg.norm(cand - (r, c), axis=1)))]
+
+
+def _how(res: LastMileResult) -> str:
+    """How an accepted estimate was made, for the UI's last-mile text."""
+    return "direct alignment" if res.reason.startswith("direct") else f"{res.inliers} inliers"

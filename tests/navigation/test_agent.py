@@ -38,7 +38,8 @@ def test_episode_reaches_goal(setup):
     def stub_stop(m, pose, q) -> float:
         return float(np.linalg.norm(sim.pose.xz - ep.goal.xz) < 0.9)
 
-    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, fstop_stop_prob=0.9, fstop_stop_steps=1),
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, fstop_stop_prob=0.9, fstop_stop_steps=1,
+                                              direct_align=False),  # else the spin finds the goal: no exploration
                         stop_prob_fn=stub_stop)
     res = run_episode(sim, agent, ep, max_steps=200)
     assert res.stopped and res.success_habitat == 1.0 and res.success_nrns == 1.0
@@ -47,6 +48,19 @@ def test_episode_reaches_goal(setup):
     assert {"mapping", "occupancy", "stopper", "total"} <= set(v.timings_ms)
     assert len(v.nodes_xz) > 0 and len(v.scores["total"]) == len(v.nodes_xz)
     assert v.occupancy_cell == 0.05 and float(v.map_state.counts.sum()) > 0
+
+
+def test_direct_alignment_finds_the_goal_from_the_look_around(setup):
+    """No F_stop, no privileged stub: the last mile alone (keypoints, else direct alignment) finds the goal during
+    the look-around, and the agent walks there and STOPs after a verifying match."""
+    sim, ep, model = setup
+    texts: list[str] = []
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12))
+    for rec in step_episode(sim, agent, ep, default_measures(max_steps=200), max_steps=200):
+        texts.append(agent.view.last_mile)
+    m = rec.measures
+    assert rec.action == Action.STOP and m["success_habitat"] == 1.0
+    assert any("direct alignment" in t for t in texts), sorted(set(texts))[:10]
 
 
 def test_fstop_gate_and_view(setup):
@@ -120,7 +134,7 @@ def _with_matcher(agent, matcher):
 
     def patched(*a, **k):
         reset(*a, **k)
-        agent.matcher = matcher
+        agent.matcher, agent.aligner = matcher, None  # the fake is the whole last mile
 
     agent.reset = patched
     return agent
@@ -148,7 +162,7 @@ def test_unverified_estimate_is_rejected_not_stopped_at(setup):
     assert all(r.action != Action.STOP for r in recs)
     assert len(agent.rejected) == 1 and agent.goal_est is None
     assert np.linalg.norm(ep.start.apply(agent.rejected[0]) - wrong) < 0.3
-    agent.matcher = _FakeMatcher(sim, wrong)
+    agent.matcher, agent.aligner = _FakeMatcher(sim, wrong), None
     agent.act(recs[-1].obs)
     assert agent.goal_est is None and agent.view.last_mile.startswith("ignored")
 
@@ -298,7 +312,7 @@ def test_a_weak_estimate_counts_only_next_to_the_latent_peak(setup, peak_xz, acc
     agent = RNRNavAgent(model, NavAgentConfig(corroborated_inliers=12))
     obs = sim.reset(ep.start)
     agent.reset(ep, *sim.observe(ep.goal))
-    agent.matcher = _FifteenInliers()
+    agent.matcher, agent.aligner = _FifteenInliers(), None
     agent.latent_peak = None if peak_xz is None else (np.array(peak_xz), 0.0, 0.5, 0)
     res = agent._match(obs)  # the agent is at the map origin: the estimate puts the goal at (0, -2)
     assert res.ok == accepted
@@ -328,6 +342,6 @@ def test_weak_estimates_need_the_strict_threshold_by_default(setup):
     agent = RNRNavAgent(model, NavAgentConfig())
     obs = sim.reset(ep.start)
     agent.reset(ep, *sim.observe(ep.goal))
-    agent.matcher = _FifteenInliers()
+    agent.matcher, agent.aligner = _FifteenInliers(), None
     agent.latent_peak = (np.array([0.0, -2.0]), 0.0, 0.5, 0)
     assert not agent._match(obs).ok and agent.matcher.asked == [None]

@@ -51,7 +51,8 @@ def test_frontier_agent_explores(box_room):
     sim = Simulator(box_room)
     start, goal = Pose2D(3.2, 4.3, 0.0), Pose2D(0.5, 0.5, 2.0)
     ep = make_episode("f0", "box", start, goal, 0.0, sim.geodesic_distance(start.xz, goal.xz))
-    agent = frontier_agent(RNRMap().eval(), NavAgentConfig(spin_steps=0), stop_prob_fn=lambda m, p, q: 0.0)
+    agent = frontier_agent(RNRMap().eval(), NavAgentConfig(spin_steps=0, direct_align=False),  # exploring only
+                           stop_prob_fn=lambda m, p, q: 0.0)
     recs = list(step_episode(sim, agent, ep, default_measures(max_steps=25), max_steps=25))
     assert agent.cfg.explorer == "frontier" and agent.view.mode == "explore"
     assert recs[-1].measures["path_length"] > 0.2  # it drives towards frontiers

@@ -1,0 +1,240 @@
+"""Direct planar alignment of the goal RGB-D view to the current RGB-D view (our last-mile fallback).
+
+The keypoint last mile (``last_mile.GoalMatcher``, SIFT + PnP) needs 20 inlier matches, which our 128 px views of
+low-contrast procedural textures often lack even 0.3 m from the goal. Both views have depth and the agent's camera
+only moves in the floor plane, so the goal camera's pose relative to the current camera has 3 unknowns
+(x, z, yaw): this module searches them directly. Goal pixels (valid depth, a regular grid) are back-projected with
+the goal depth, moved by a candidate pose into the current camera and compared with the current view where they land:
+grey level and depth. A coarse grid over the poses, then a finer local grid around the best few, on more pixels.
+
+Frames (OpenCV cameras, ``rnr_viz.conventions``): a goal-camera point ``p_g`` is ``p_c = R_y(theta) p_g + t`` in the
+current camera, ``t = (tx, 0, tz)`` the goal camera centre in the current camera frame (the same as
+``LastMileResult.goal_cam``) and ``R_goal_cur = R_y(theta)^T``.
+
+Per point the cost is ``0.5 min(|grey diff| / grey_scale, 1) + 0.5 min(|depth diff| / depth_scale, 1)`` where it lands
+in the current view with valid depth, else 1; a pose's cost is the mean over the goal points. An estimate is
+accepted when its cost is at most ``max_cost``, at least ``min_visible`` of the points land in view and agree in
+depth, and the best pose farther than ``distinct_radius`` / ``distinct_yaw_deg`` costs ``min_margin`` more.
+"""
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from jaxtyping import Float, UInt8
+
+from rnr_viz.geometry.camera import Intrinsics, unproject
+
+
+@dataclass(frozen=True)
+class DirectAlignConfig:
+    """Search ranges, pixel sampling, cost scales and acceptance thresholds."""
+
+    yaw_range_deg: float = 60.0
+    """Relative yaw searched: +- this, degrees."""
+    yaw_step_deg: float = 5.0
+    x_range: tuple[float, float] = (-2.0, 2.0)
+    """Goal camera centre, current camera x (right), metres."""
+    z_range: tuple[float, float] = (-0.6, 3.6)
+    """... and z (forward), metres."""
+    xz_step: float = 0.25
+    coarse_stride: int = 10
+    """Goal pixels on this grid for the coarse search (128 px: 144 points). With a 4 deg / 0.2 m grid on 256 points
+    the val pairs gave the same estimates at 2.3x the time (``benchmarks/diagnostics/direct_align_check.py``)."""
+    fine_stride: int = 4
+    """... and for the refinement (1,024 points)."""
+    coarse_exit: float = 0.45
+    """No refinement (a failure) when the coarse grid's best cost exceeds this (accepted val pairs: at most 0.39;
+    most negatives above: `benchmarks/diagnostics/direct_align_check.py`)."""
+    refine_top: int = 6
+    """Coarse minima refined (local minima, at least ``distinct_radius`` apart)."""
+    refine_levels: int = 3
+    """Refinement step sizes, from half the coarse step, each half the previous (pattern search, :meth:`_refine`)."""
+    refine_moves: int = 4
+    """Moves per step size."""
+    grey_scale: float = 40.0
+    """Grey-level difference that costs the maximum (0-255)."""
+    depth_scale: float = 0.3
+    """Depth difference (relative to max(1, z)) that costs the maximum, metres."""
+    max_cost: float = 0.35
+    """Largest accepted mean cost."""
+    min_visible: float = 0.4
+    """Least fraction of the goal points seen in the current view with agreeing depth."""
+    distinct_radius: float = 0.5
+    """Alternative poses at least this far (metres) ..."""
+    distinct_yaw_deg: float = 15.0
+    """... or turned at least this much (degrees) must cost ``min_margin`` more than the best one."""
+    min_margin: float = 0.05
+    """Cost margin of the best pose over the best distinct alternative."""
+    max_distance: float = 3.5
+    """Estimates this far or farther are not accepted, metres."""
+
+
+@dataclass
+class AlignResult:
+    """Outcome of one direct alignment."""
+
+    ok: bool
+    reason: str
+    cost: float
+    visible: float
+    margin: float
+    goal_cam: Float[np.ndarray, "3"] | None = None
+    """Goal camera centre in the current OpenCV camera frame, metres."""
+    R_goal_cur: Float[np.ndarray, "3 3"] | None = None
+    """Rotation mapping current-camera points into the goal camera frame."""
+    theta: float = 0.0
+    """Relative yaw (radians) of the pose found."""
+    coarse_cost: float = 1.0
+    """Lowest cost on the coarse grid."""
+
+    @property
+    def distance(self) -> float:
+        if self.goal_cam is None:
+            return float("inf")
+        return float(np.hypot(self.goal_cam[0], self.goal_cam[2]))
+
+
+def gray_image(rgb: UInt8[np.ndarray, "H W 3"]) -> Float[np.ndarray, "H W"]:
+    """Grey levels (0-255, float32) of an RGB image."""
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
+
+
+def rot_y(theta: float) -> Float[np.ndarray, "3 3"]:
+    """Rotation about the camera's y axis (down): ``p_c = R_y(theta) p_g``."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+class GoalPoints:
+    """The goal view's back-projected grid pixels (goal camera frame) with their grey levels."""
+
+    def __init__(self, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics, stride: int
+                 ) -> None:
+        H, W = depth.shape
+        v, u = np.mgrid[stride // 2:H:stride, stride // 2:W:stride]
+        v, u = v.ravel(), u.ravel()
+        d = depth[v, u].astype(np.float64)
+        ok = (d > 0) & np.isfinite(d)
+        self.p = unproject(K, np.stack([u[ok] + 0.5, v[ok] + 0.5], -1), d[ok]).astype(np.float32)  # (P, 3)
+        self.g = gray[v[ok], u[ok]].astype(np.float32)  # (P,)
+
+
+def pose_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
+               theta: Float[np.ndarray, "N"], tx: Float[np.ndarray, "N"], tz: Float[np.ndarray, "N"],
+               cfg: DirectAlignConfig) -> tuple[Float[np.ndarray, "N"], Float[np.ndarray, "N"]]:
+    """(mean cost, visible fraction) of N candidate poses; see the module docstring."""
+    H, W = depth.shape
+    P = pts.p.shape[0]
+    if P == 0:
+        return np.ones(len(theta)), np.zeros(len(theta))
+    f32 = np.float32
+    c, s = np.cos(theta).astype(f32)[:, None], np.sin(theta).astype(f32)[:, None]
+    x, y, z = pts.p[:, 0][None], pts.p[:, 1][None], pts.p[:, 2][None]
+    xc = c * x + s * z + tx.astype(f32)[:, None]  # (N, P)
+    zc = -s * x + c * z + tz.astype(f32)[:, None]
+    front = zc > 0.1
+    inv = 1.0 / np.where(front, zc, f32(1.0))
+    u = np.floor(xc * inv * f32(K.fx) + f32(K.cx)).astype(np.int32)
+    v = np.floor(y * inv * f32(K.fy) + f32(K.cy)).astype(np.int32)
+    inside = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    idx = np.where(inside, v * W + u, 0)
+    dc = depth.reshape(-1)[idx]
+    gc = gray.reshape(-1)[idx]
+    valid = inside & (dc > 0)
+    dd = np.abs(dc - zc) * np.minimum(inv, f32(1.0))  # / max(1, z)
+    gcost = np.minimum(np.abs(gc - pts.g[None]) * f32(1.0 / cfg.grey_scale), f32(1.0))
+    dcost = np.minimum(dd * f32(1.0 / cfg.depth_scale), f32(1.0))
+    cost = np.where(valid, f32(0.5) * (gcost + dcost), f32(1.0))
+    agree = valid & (dd < cfg.depth_scale)
+    return cost.mean(1), agree.mean(1)
+
+
+class DirectAligner:
+    """Goal view prepared once per episode; :meth:`estimate` aligns it to each current view."""
+
+    def __init__(self, goal_gray: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                 cfg: DirectAlignConfig = DirectAlignConfig()) -> None:
+        if goal_gray.shape != goal_depth.shape or goal_gray.shape != K.hw:
+            raise ValueError(f"goal grey {goal_gray.shape} / depth {goal_depth.shape} / intrinsics {K.hw} differ")
+        self.cfg, self.K = cfg, K
+        self.coarse = GoalPoints(goal_gray, goal_depth, K, cfg.coarse_stride)
+        self.fine = GoalPoints(goal_gray, goal_depth, K, cfg.fine_stride)
+        c = cfg
+        th = np.radians(np.arange(-c.yaw_range_deg, c.yaw_range_deg + 1e-6, c.yaw_step_deg))
+        xs = np.arange(c.x_range[0], c.x_range[1] + 1e-6, c.xz_step)
+        zs = np.arange(c.z_range[0], c.z_range[1] + 1e-6, c.xz_step)
+        T, X, Z = np.meshgrid(th, xs, zs, indexing="ij")
+        self.grid = np.stack([T.ravel(), X.ravel(), Z.ravel()], 1)  # (N, 3): theta, tx, tz
+
+    def _refine(self, gray: np.ndarray, depth: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """Pattern search on the fine points: move to the best of the 3 x 3 x 3 neighbours until the centre is
+        best (at most ``refine_moves`` moves), then halve the step; ``refine_levels`` step sizes."""
+        c = self.cfg
+        best = start.copy()
+        step = np.array([math.radians(c.yaw_step_deg), c.xz_step, c.xz_step]) / 2.0
+        cost, vis = pose_costs(self.fine, gray, depth, self.K, best[:1], best[1:2], best[2:3], c)
+        best_cost, best_vis = float(cost[0]), float(vis[0])
+        offs = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
+        offs = offs[np.any(offs != 0, axis=1)]
+        for _ in range(c.refine_levels):
+            for _ in range(c.refine_moves):
+                cand = best[None] + offs * step[None]
+                cost, vis = pose_costs(self.fine, gray, depth, self.K, cand[:, 0], cand[:, 1], cand[:, 2], c)
+                i = int(np.argmin(cost))
+                if cost[i] >= best_cost:
+                    break
+                best, best_cost, best_vis = cand[i], float(cost[i]), float(vis[i])
+            step = step / 2.0
+        return best, best_cost, best_vis
+
+    def estimate(self, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"]) -> AlignResult:
+        """Align the goal view to the current grey image and z-depth (metres)."""
+        c = self.cfg
+        gray = np.asarray(gray, np.float32)
+        depth = np.asarray(depth, np.float32)
+        if self.coarse.p.shape[0] < 16:
+            return AlignResult(False, "goal view has too few valid-depth pixels", 1.0, 0.0, 0.0)
+        g = self.grid
+        cost, _ = pose_costs(self.coarse, gray, depth, self.K, g[:, 0], g[:, 1], g[:, 2], c)
+        order = np.argsort(cost)
+        coarse_best = float(cost[order[0]])
+        if coarse_best > c.coarse_exit:
+            return AlignResult(False, f"coarse cost {coarse_best:.2f} > {c.coarse_exit}", coarse_best, 0.0, 0.0,
+                               coarse_cost=coarse_best)
+        seeds: list[np.ndarray] = []
+        for i in order:
+            if all(not _close(g[i], s, c) for s in seeds):
+                seeds.append(g[i])
+            if len(seeds) >= c.refine_top:
+                break
+        refined = [self._refine(gray, depth, s) for s in seeds]
+        refined.sort(key=lambda r: r[1])
+        best, best_cost, best_vis = refined[0]
+        # the best alternative: refined seeds and coarse poses distinct from the winner
+        alt = [r[1] for r in refined[1:] if not _close(r[0], best, c)]
+        far = np.array([not _close(p, best, c) for p in g[order[:200]]])
+        coarse_alt = cost[order[:200]][far]
+        alt_cost = min(alt + ([float(coarse_alt.min())] if coarse_alt.size else []), default=1.0)
+        margin = alt_cost - best_cost
+        theta, tx, tz = map(float, best)
+        R = rot_y(theta)
+        res = AlignResult(False, "", best_cost, best_vis, margin, np.array([tx, 0.0, tz]), R.T, theta, coarse_best)
+        if best_cost > c.max_cost:
+            res.reason = f"cost {best_cost:.2f} > {c.max_cost}"
+        elif best_vis < c.min_visible:
+            res.reason = f"overlap {best_vis:.2f} < {c.min_visible}"
+        elif margin < c.min_margin:
+            res.reason = f"ambiguous: margin {margin:.3f} < {c.min_margin}"
+        elif res.distance >= c.max_distance:
+            res.reason = f"distance {res.distance:.2f} m >= {c.max_distance}"
+        else:
+            res.ok, res.reason = True, f"aligned: cost {best_cost:.2f}, overlap {best_vis:.2f}"
+        return res
+
+
+def _close(a: np.ndarray, b: np.ndarray, cfg: DirectAlignConfig) -> bool:
+    """Poses (theta, tx, tz) within the distinctness radius and yaw of each other."""
+    dyaw = abs((a[0] - b[0] + math.pi) % (2 * math.pi) - math.pi)
+    return bool(np.hypot(a[1] - b[1], a[2] - b[2]) < cfg.distinct_radius and dyaw < math.radians(cfg.distinct_yaw_deg))
