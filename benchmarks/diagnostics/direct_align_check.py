@@ -40,7 +40,7 @@ for name, data in (("pairs", pairs), ("negatives", neg)):
         a = al.estimate(gray(c_rgb), c_d)
         ms.append((time.perf_counter() - t0) * 1e3)
         e = float(np.linalg.norm(goal_in_map(a, c) - g.xz)) if a.goal_cam is not None else np.nan
-        dpa_costs.append((a.cost, a.visible, a.margin, e, a.ok, a.coarse_cost))
+        dpa_costs.append((a.cost, a.visible, a.margin, e, a.ok, a.coarse_cost, a.ncc))
         dpa_err.append(e if a.ok else np.nan)
     se, de = np.array(sift_err), np.array(dpa_err)
     both = ~np.isnan(se) | ~np.isnan(de)

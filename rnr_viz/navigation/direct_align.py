@@ -69,6 +69,11 @@ class DirectAlignConfig:
     """Cost margin of the best pose over the best distinct alternative."""
     max_distance: float = 3.5
     """Estimates this far or farther are not accepted, metres."""
+    min_ncc: float = 0.5
+    """Least :attr:`AlignResult.ncc` accepted (-1: no check). Accepted true estimates on 80 val pairs: NCC >= 0.58
+    (median 0.89); the accepted wrong ones on 80 val negatives: -0.12 and -0.01
+    (``benchmarks/diagnostics/direct_align_check.py 20``). Without it, places that look like the goal's (same
+    materials, similar geometry) were accepted and confirmed again and again (``direct_align_calls.py``)."""
 
 
 @dataclass
@@ -88,6 +93,9 @@ class AlignResult:
     """Relative yaw (radians) of the pose found."""
     coarse_cost: float = 1.0
     """Lowest cost on the coarse grid."""
+    ncc: float = -1.0
+    """Zero-mean normalised cross-correlation of the grey levels of the fine points that land in view with agreeing
+    depth, at the pose found (texture agreement, whatever the brightness)."""
 
     @property
     def distance(self) -> float:
@@ -151,6 +159,29 @@ def pose_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.
     return cost.mean(1), agree.mean(1)
 
 
+def point_ncc(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
+              pose: Float[np.ndarray, "3"], cfg: DirectAlignConfig) -> float:
+    """Zero-mean NCC of the goal points' grey levels with the current view's where they land with agreeing depth
+    at ``pose`` (theta, tx, tz); -1 with fewer than 8 such points."""
+    H, W = depth.shape
+    c, s = math.cos(pose[0]), math.sin(pose[0])
+    x, y, z = pts.p[:, 0], pts.p[:, 1], pts.p[:, 2]
+    xc, zc = c * x + s * z + pose[1], -s * x + c * z + pose[2]
+    front = zc > 0.1
+    zs = np.where(front, zc, 1.0)
+    u = np.floor(K.fx * xc / zs + K.cx).astype(np.int64)
+    v = np.floor(K.fy * y / zs + K.cy).astype(np.int64)
+    ok = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    dc = np.where(ok, depth[np.clip(v, 0, H - 1), np.clip(u, 0, W - 1)], 0.0)
+    ok &= (dc > 0) & (np.abs(dc - zc) / np.maximum(1.0, zc) < cfg.depth_scale)
+    if ok.sum() < 8:
+        return -1.0
+    a = pts.g[ok] - pts.g[ok].mean()
+    b = gray[v[ok], u[ok]] - gray[v[ok], u[ok]].mean()
+    den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+    return float((a * b).sum() / den) if den > 1e-6 else -1.0
+
+
 class DirectAligner:
     """Goal view prepared once per episode; :meth:`estimate` aligns it to each current view."""
 
@@ -194,6 +225,8 @@ class DirectAligner:
         c = self.cfg
         gray = np.asarray(gray, np.float32)
         depth = np.asarray(depth, np.float32)
+        if gray.shape != self.K.hw or depth.shape != self.K.hw:
+            raise ValueError(f"current grey {gray.shape} / depth {depth.shape} differ from the goal view {self.K.hw}")
         if self.coarse.p.shape[0] < 16:
             return AlignResult(False, "goal view has too few valid-depth pixels", 1.0, 0.0, 0.0)
         g = self.grid
@@ -220,7 +253,8 @@ class DirectAligner:
         margin = alt_cost - best_cost
         theta, tx, tz = map(float, best)
         R = rot_y(theta)
-        res = AlignResult(False, "", best_cost, best_vis, margin, np.array([tx, 0.0, tz]), R.T, theta, coarse_best)
+        ncc = point_ncc(self.fine, gray, depth, self.K, best, c)
+        res = AlignResult(False, "", best_cost, best_vis, margin, np.array([tx, 0.0, tz]), R.T, theta, coarse_best, ncc)
         if best_cost > c.max_cost:
             res.reason = f"cost {best_cost:.2f} > {c.max_cost}"
         elif best_vis < c.min_visible:
@@ -229,6 +263,8 @@ class DirectAligner:
             res.reason = f"ambiguous: margin {margin:.3f} < {c.min_margin}"
         elif res.distance >= c.max_distance:
             res.reason = f"distance {res.distance:.2f} m >= {c.max_distance}"
+        elif ncc < c.min_ncc:
+            res.reason = f"texture disagrees: NCC {ncc:.2f} < {c.min_ncc}"
         else:
             res.ok, res.reason = True, f"aligned: cost {best_cost:.2f}, overlap {best_vis:.2f}"
         return res

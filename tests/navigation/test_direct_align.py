@@ -59,6 +59,7 @@ def test_direct_alignment_recovers_the_relative_pose(cur):
     assert res.ok, res.reason
     assert np.linalg.norm(res.goal_cam[[0, 2]] - t[[0, 2]]) < 0.1
     assert abs(res.theta - theta) < math.radians(3)
+    assert res.ncc > 0.9  # the same texture where the points land
     np.testing.assert_allclose(res.R_goal_cur, rot_y(res.theta).T)
 
 
@@ -74,6 +75,9 @@ def test_cost_is_lowest_at_the_true_pose_and_rejects_another_room():
     og, od = _render(*cur, seed=7)  # same geometry, other textures: depth agrees, grey levels do not
     res = DirectAligner(gg, gd, K).estimate(og, od)
     assert not res.ok
+    loose = DirectAlignConfig(max_cost=1.0, min_visible=0.0, min_margin=-1.0, coarse_exit=1.0)  # NCC alone decides
+    res = DirectAligner(gg, gd, K, loose).estimate(og, od)
+    assert not res.ok and "NCC" in res.reason and res.ncc < 0.5
 
 
 def test_goal_without_depth_is_refused():
@@ -82,3 +86,6 @@ def test_goal_without_depth_is_refused():
     assert not res.ok and "valid-depth" in res.reason
     with pytest.raises(ValueError):
         DirectAligner(gg, np.zeros((64, 64), np.float32), K)
+    gd = np.ones_like(gg)
+    with pytest.raises(ValueError):
+        DirectAligner(gg, gd, K).estimate(gg[:64], gd[:64])
