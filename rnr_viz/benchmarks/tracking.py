@@ -61,10 +61,10 @@ def _actions(sim, rng: np.random.Generator):
             yield a
 
 
-def run_trajectory(job: tuple[int, int, int, dict, str, int]) -> dict:
+def run_trajectory(job: tuple[int, int, int, dict, str, int, int]) -> dict:
     """One noisy trajectory: GT, raw-odometry and tracked map-frame poses and per-step times."""
-    scene_seed, idx, steps, tcfg, ae_path, seed = job
-    torch.set_num_threads(1)
+    scene_seed, idx, steps, tcfg, ae_path, seed, threads = job
+    torch.set_num_threads(threads)
     model, sim = _model(ae_path), _simulator(scene_seed)
     sim.reseed([seed, scene_seed, idx])
     rng = np.random.default_rng([seed, scene_seed, idx])
@@ -123,6 +123,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--yaw-scan", type=float, nargs="*", default=list(TrackerConfig.yaw_scan_deg),
                     help="yaw offsets (deg, both signs) tried without gradients before Adam")
     ap.add_argument("--w-depth", type=float, default=TrackerConfig.w_depth, help="weight of L1(depth / 10)")
+    ap.add_argument("--edge-frac", type=float, default=TrackerConfig.edge_frac,
+                    help="fraction of the pixels sampled from high-gradient pixels")
+    ap.add_argument("--edge-quantile", type=float, default=TrackerConfig.edge_quantile,
+                    help="share of the valid pixels counted as high-gradient")
+    ap.add_argument("--blend", type=float, default=TrackerConfig.blend, help="damping of the correction")
+    ap.add_argument("--min-gain", type=float, default=TrackerConfig.min_gain,
+                    help="keep the odometry pose unless the loss falls by this fraction")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--results-dir", default=None)
@@ -133,9 +141,10 @@ def main(argv: list[str] | None = None) -> dict:
     ae = a.autoencoder or str(default_weights_path())
     tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale,
                                       observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
-                                      w_depth=a.w_depth))
+                                      w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
+                                      min_gain=a.min_gain))
     scenes = split_seeds("test")
-    jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed) for i in range(a.trajectories)]
+    jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
     t0 = time.perf_counter()
     if a.workers > 1:

@@ -52,6 +52,16 @@ class TrackerConfig:
     observed_only: bool = False
     """Sample only pixels whose back-projected point (from the odometry pose) lies in an observed cell: pixels of
     never-mapped space render as empty whatever the pose, so they only add a pose-independent (or misleading) term."""
+    edge_frac: float = 0.0
+    """Fraction of the sampled pixels drawn from the image's high-gradient pixels (the top ``edge_quantile`` of the
+    grey-level + depth gradient magnitude; the rest uniformly): textured and depth-edge pixels carry the pose signal,
+    flat wall pixels do not (the direct-odometry practice, e.g. DSO's gradient-based point selection)."""
+    edge_quantile: float = 0.2
+    """Share of the valid pixels counted as high-gradient."""
+    blend: float = 1.0
+    """Returned pose = odometry + blend * (lowest-loss pose - odometry): < 1 damps the correction."""
+    min_gain: float = 0.0
+    """Keep the odometry pose unless the lowest loss is below (1 - min_gain) * the odometry pose's loss."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -92,6 +102,34 @@ class Tracker:
         pick = torch.randperm(valid.numel(), generator=self.generator)[: self.cfg.pixels]
         return valid[pick]
 
+    def sample_edge_pixels(self, rgb: Float[torch.Tensor, "H W 3"], depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
+        """Flat indices: ``edge_frac`` of ``pixels`` from the high-gradient valid pixels, the rest uniformly."""
+        cfg = self.cfg
+        ok = ((depth > 0) & (depth < cfg.max_depth)).reshape(-1)
+        gray = rgb.mean(-1)
+        gx = (gray[:, 2:] - gray[:, :-2]).abs()
+        gy = (gray[2:, :] - gray[:-2, :]).abs()
+        okm = ok.reshape(depth.shape)
+        dn = depth / cfg.max_depth
+        dx = (dn[:, 2:] - dn[:, :-2]).abs() * (okm[:, 2:] & okm[:, :-2])  # no depth edge against invalid pixels
+        dy = (dn[2:, :] - dn[:-2, :]).abs() * (okm[2:, :] & okm[:-2, :])
+        mag = torch.zeros_like(gray)
+        mag[:, 1:-1] += gx + dx
+        mag[1:-1, :] += gy + dy
+        mag = mag.reshape(-1)
+        valid = ok.nonzero().squeeze(1)
+        if valid.numel() == 0:
+            return valid
+        n_edge = int(round(cfg.edge_frac * cfg.pixels))
+        k = max(1, int(cfg.edge_quantile * valid.numel()))
+        top = valid[torch.topk(mag[valid], k).indices]
+        pick_e = top[torch.randperm(top.numel(), generator=self.generator)[:n_edge]]
+        rest = torch.ones_like(ok)
+        rest[pick_e] = False
+        rest_idx = (ok & rest).nonzero().squeeze(1)
+        pick_u = rest_idx[torch.randperm(rest_idx.numel(), generator=self.generator)[: cfg.pixels - pick_e.numel()]]
+        return torch.cat([pick_e, pick_u])
+
     def optimise(self, render: RenderFn, gt_rgb: torch.Tensor, gt_depth: torch.Tensor, pix: torch.Tensor,
                  pose_init: Float[torch.Tensor, "3"]) -> tuple[torch.Tensor, float, TrackInfo]:
         """Adam on the pose from ``pose_init``; returns (lowest-loss pose, its loss, info)."""
@@ -121,6 +159,10 @@ class Tracker:
                 (theta.grad,) = torch.autograd.grad(loss, [theta])
                 opt.step()
         init_loss = scan_losses[0] if scan_losses else losses[0]
+        if cfg.min_gain > 0 and best_loss > (1.0 - cfg.min_gain) * init_loss:
+            best_pose, best_loss, best_i = pose_init.clone(), init_loss, 0
+        if cfg.blend != 1.0:
+            best_pose = pose_init + cfg.blend * (best_pose - pose_init)
         return best_pose, best_loss, TrackInfo(False, init_loss, best_i, losses)
 
     def observed_mask(self, state: MapState, depth: torch.Tensor, pix: torch.Tensor, pose: torch.Tensor,
@@ -148,7 +190,8 @@ class Tracker:
         depth_t = torch.from_numpy(np.asarray(depth, dtype=np.float32))
         K = Intrinsics.from_hfov(*depth_t.shape)
         p0 = torch.as_tensor(np.asarray(pose_init, dtype=np.float32))
-        pix = self.sample_pixels(depth_t)
+        pix = (self.sample_edge_pixels(gt_rgb.reshape(*depth_t.shape, 3), depth_t) if self.cfg.edge_frac > 0
+               else self.sample_pixels(depth_t))
         cov = self.coverage(state, depth_t, pix, p0, K)
         if cov >= self.cfg.min_coverage and self.cfg.observed_only:
             every = torch.arange(depth_t.numel())

@@ -127,3 +127,34 @@ def test_yaw_scan_starts_adam_from_the_best_offset():
     assert abs(float(pose[2] - true[2])) < 1e-5 and loss < 1e-6 < info.init_loss  # the -3 deg candidate is exact
     no_scan, _, _ = Tracker(None, TrackerConfig(iterations=0)).optimise(room_render, gt_rgb, gt_depth, pix, init)
     assert torch.equal(no_scan, init)
+
+
+def test_edge_pixels_prefer_high_gradient_and_stay_valid():
+    h = w = 32
+    rgb = torch.zeros(h, w, 3)
+    rgb[:, 16:] = 1.0  # one vertical edge at column 16
+    depth = torch.full((h, w), 2.0)
+    depth[:4] = 0.0  # invalid rows
+    tracker = Tracker(None, TrackerConfig(pixels=40, edge_frac=0.5, edge_quantile=0.05))
+    pix = tracker.sample_edge_pixels(rgb, depth)
+    assert pix.numel() == 40 and pix.unique().numel() == 40
+    rows, cols = pix // w, pix % w
+    assert bool((rows >= 4).all())  # valid depth only
+    near_edge = ((cols - 15.5).abs() <= 1.5).sum()
+    assert int(near_edge) >= 20  # the edge half, plus whatever the uniform half hits
+
+
+def test_min_gain_keeps_odometry_and_blend_damps():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    init = true + torch.tensor([0.15, -0.1, 0.05])
+    pix = all_pix[::3]
+    full, _, _ = Tracker(None, TrackerConfig(iterations=30, lr=0.02)).optimise(room_render, gt_rgb[pix],
+                                                                              gt_depth[pix], pix, init)
+    half, _, _ = Tracker(None, TrackerConfig(iterations=30, lr=0.02, blend=0.5)).optimise(
+        room_render, gt_rgb[pix], gt_depth[pix], pix, init)
+    assert torch.allclose(half, init + 0.5 * (full - init), atol=1e-6)
+    kept, loss, info = Tracker(None, TrackerConfig(iterations=30, lr=0.02, min_gain=0.999)).optimise(
+        room_render, gt_rgb[pix], gt_depth[pix], pix, init)
+    assert torch.equal(kept, init) and loss == info.init_loss
