@@ -91,9 +91,13 @@ class Tracker:
         self.model, self.cfg = model, cfg
         self.generator = torch.Generator().manual_seed(cfg.seed)
 
+    def valid_depth(self, depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
+        """(H * W,) bool: depth in (0, max_depth)."""
+        return ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1)
+
     def sample_pixels(self, depth: Float[torch.Tensor, "H W"], allowed: torch.Tensor | None = None) -> torch.Tensor:
         """Flat indices of up to ``pixels`` random pixels with valid depth (and ``allowed``, a flat bool mask)."""
-        ok = ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1)
+        ok = self.valid_depth(depth)
         if allowed is not None:
             ok = ok & allowed
         valid = ok.nonzero().squeeze(1)
@@ -105,7 +109,7 @@ class Tracker:
     def sample_edge_pixels(self, rgb: Float[torch.Tensor, "H W 3"], depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
         """Flat indices: ``edge_frac`` of ``pixels`` from the high-gradient valid pixels, the rest uniformly."""
         cfg = self.cfg
-        ok = ((depth > 0) & (depth < cfg.max_depth)).reshape(-1)
+        ok = self.valid_depth(depth)
         gray = rgb.mean(-1)
         gx = (gray[:, 2:] - gray[:, :-2]).abs()
         gy = (gray[2:, :] - gray[:-2, :]).abs()
