@@ -191,6 +191,23 @@ def run_one(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> EpisodeRe
     return run_episode(sim, agent, episode, max_steps=cfg.max_steps)
 
 
+@dataclass(frozen=True)
+class EpisodeError:
+    """An episode that could not be run (e.g. its start pose is not navigable in the scene as generated here):
+    reported and left out of the metrics; the other episodes go on (and a resumed run tries it again)."""
+
+    episode_id: str
+    error: str
+
+
+def run_one_safe(episode: Episode, cfg: EvalConfig, pool: SimulatorPool) -> EpisodeResult | EpisodeError:
+    """:func:`run_one`, with any exception of that episode turned into an :class:`EpisodeError`."""
+    try:
+        return run_one(episode, cfg, pool)
+    except Exception as e:  # noqa: BLE001 - one bad episode must not end the run
+        return EpisodeError(episode.episode_id, f"{type(e).__name__}: {e}")
+
+
 # ----------------------------------------------------------------------------------------------- parallel, resumable
 
 
@@ -198,16 +215,16 @@ class EpisodeExecutor(Protocol):
     """Runs independent episode jobs and yields their results as they finish (any order). A cluster engine (e.g. a
     Ray executor calling :func:`run_one` remotely) only has to implement this."""
 
-    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]: ...
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult | EpisodeError]: ...
 
 
 class SerialExecutor:
     """Every episode in this process, in order, on one shared :class:`SimulatorPool`."""
 
-    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]:
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult | EpisodeError]:
         pool = SimulatorPool(cfg)
         for e in episodes:
-            yield run_one(e, cfg, pool)
+            yield run_one_safe(e, cfg, pool)
 
 
 _WORKER: dict[str, object] = {}
@@ -222,8 +239,8 @@ def _init_worker(cfg: EvalConfig) -> None:
     _WORKER["cfg"] = cfg
 
 
-def _run_in_worker(episode: Episode) -> EpisodeResult:
-    return run_one(episode, _WORKER["cfg"], _WORKER["pool"])  # type: ignore[arg-type]
+def _run_in_worker(episode: Episode) -> EpisodeResult | EpisodeError:
+    return run_one_safe(episode, _WORKER["cfg"], _WORKER["pool"])  # type: ignore[arg-type]
 
 
 class ProcessExecutor:
@@ -235,7 +252,7 @@ class ProcessExecutor:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.workers = workers
 
-    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult]:
+    def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult | EpisodeError]:
         with ProcessPoolExecutor(self.workers, initializer=_init_worker, initargs=(cfg,)) as ex:
             futures = [ex.submit(_run_in_worker, e) for e in episodes]
             for f in as_completed(futures):
@@ -264,9 +281,13 @@ def read_results_jsonl(path: Path) -> list[EpisodeResult]:
 
 
 def run_resumable(episodes: list[Episode], cfg: EvalConfig, executor: EpisodeExecutor, jsonl: Path,
-                  progress: Callable[[int], object] | None = None) -> list[EpisodeResult]:
+                  progress: Callable[[int], object] | None = None,
+                  errors: list[EpisodeError] | None = None) -> list[EpisodeResult]:
     """Run the episodes not yet in ``jsonl``, appending each result as it finishes; returns all results of
-    ``episodes`` (earlier ones included) in episode order."""
+    ``episodes`` (earlier ones included) in episode order. Episodes that fail (:class:`EpisodeError`) are printed
+    to stderr, appended to ``errors`` and left out (not written: a resumed run tries them again)."""
+    import sys
+
     jsonl = Path(jsonl)
     jsonl.parent.mkdir(parents=True, exist_ok=True)
     wanted = {e.episode_id for e in episodes}
@@ -279,6 +300,13 @@ def run_resumable(episodes: list[Episode], cfg: EvalConfig, executor: EpisodeExe
         if torn:
             f.write("\n")  # close a line cut by an interruption (it is skipped when read)
         for r in executor.run(todo, cfg):
+            if isinstance(r, EpisodeError):
+                print(f"episode {r.episode_id} skipped: {r.error}", file=sys.stderr, flush=True)
+                if errors is not None:
+                    errors.append(r)
+                if progress is not None:
+                    progress(1)
+                continue
             f.write(json.dumps(result_to_dict(r)) + "\n")
             f.flush()
             done[r.episode_id] = r
@@ -302,21 +330,26 @@ def main(cfg: EvalConfig) -> dict:
         jsonl.unlink()
     done_before = len({r.episode_id for r in read_results_jsonl(jsonl)} & {e.episode_id for e in episodes})
     t0 = time.perf_counter()
+    errors: list[EpisodeError] = []
     with tqdm(total=len(episodes), desc=f"eval {cfg.agent}", unit="ep") as bar:
-        results = run_resumable(episodes, cfg, make_executor(cfg.workers), jsonl, progress=bar.update)
+        results = run_resumable(episodes, cfg, make_executor(cfg.workers), jsonl, progress=bar.update, errors=errors)
+    if not results and errors:
+        raise RuntimeError(f"every episode failed, e.g. {errors[0].episode_id}: {errors[0].error}")
     seconds = time.perf_counter() - t0
     table = results_table(results)
     ran = max(1, len(results) - done_before)
     table += (f"\nagent {cfg.agent} | noise {'on' if cfg.noise else 'off'} | {len(results)} episodes "
               f"({done_before} resumed) | {seconds:.1f} s ({seconds / ran:.2f} s per new episode, "
               f"{cfg.workers} workers)")
+    if errors:
+        table += f"\n{len(errors)} episodes skipped (errors): " + "; ".join(f"{e.episode_id}: {e.error}" for e in errors)
     per_episode = out.with_name(out.name.removesuffix(".json") + ".episodes.json.gz")
     per_episode.parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(per_episode, "wt", encoding="utf-8") as f:
         json.dump([result_to_dict(r) for r in results], f)
     payload = {"summary": evaluate(results), "seconds": seconds, "n_episodes": len(results),
                "resumed_episodes": done_before, "per_episode_file": per_episode.as_posix(),
-               "per_episode_jsonl": jsonl.as_posix()}
+               "per_episode_jsonl": jsonl.as_posix(), "errors": [asdict(e) for e in errors]}
     config = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(cfg).items()}
     save_results(out.name.removesuffix(".json"), config, payload, table, out_dir=out.parent)
     return payload

@@ -32,6 +32,7 @@ from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
 from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
                                       to_tensors)
+from rnr_viz.navigation.render_check import GoalRenderCheck, RenderCheckConfig
 from rnr_viz.navigation.planner import (PlannerConfig, arrival_field, carrot, descend, heading_to, speed_map, steer,
                                         string_pull)
 from rnr_viz.navigation.voronoi import GraphConfig, build_graph
@@ -49,6 +50,7 @@ class NavAgentConfig:
     last_mile: LastMileConfig = field(default_factory=LastMileConfig)
     direct: DirectAlignConfig = field(default_factory=DirectAlignConfig)
     vote: VoteConfig = field(default_factory=VoteConfig)
+    render: RenderCheckConfig = field(default_factory=RenderCheckConfig)
     frontier: FrontierConfig = field(default_factory=FrontierConfig)
     explorer: Literal["graph", "frontier"] = "graph"
     """Exploration target: RNR-Map's graph nodes, or the frontier baseline."""
@@ -95,6 +97,17 @@ class NavAgentConfig:
     ``reject_radius`` of it are ignored from then on."""
     verify_distance: float = 1.0
     """Largest estimated goal distance of the verifying match, metres."""
+    stop_min_ncc: float = 0.8
+    """Our addition: a direct-alignment match verifies a STOP only when its grey-level NCC is at least this (the
+    agent then stands within ``stop_radius`` of the estimate, so a true one aligns near-identical views: on the val
+    split's STOPs, correct ones 0.89-0.98, ones 2-7 m from the goal 0.53-0.79; NAVIGATION.md). A weaker match
+    counts as a failed look (the verification scan moves on)."""
+    render_check: bool = False
+    """Our optional addition (off: measured no better): before STOPping, render the RNR-Map at the estimated goal
+    camera pose and compare its depth with the goal's (``render_check.GoalRenderCheck``, ``render``); a mismatch
+    rejects the estimate. On 79 paired test episodes (with ``stop_min_ncc``) it removed 3 of 10 false STOPs but
+    rejected 3 true goals (depth error 0.55-0.68 m, traced): SR 50.6 % against 51.9 % without both checks
+    (NAVIGATION.md)."""
     verify_budget: int = 20
     """Steps allowed for turning and looking before the estimate is rejected."""
     verify_scan: tuple[int, ...] = (0, 1, -1, 2, -2)
@@ -191,6 +204,9 @@ class RNRNavAgent:
         self.aligner = (DirectAligner(gray_image(goal_rgb), goal_depth, self.K, self.cfg.direct)
                         if self.cfg.direct_align else None)
         self.voter = GoalVoter(self.cfg.vote)
+        self.render_checker = (GoalRenderCheck(goal_rgb, goal_depth, cfg=self.cfg.render) if self.cfg.render_check
+                               else None)
+        self.match_ncc: float | None = None  # NCC of this step's accepted direct alignment (None: keypoints / none)
         self.goal_yaw: float | None = None
         self.last_ok_step, self.last_ok_distance = -1, float("inf")
         self.verify_steps, self.verify_scan = 0, 0
@@ -271,7 +287,7 @@ class RNRNavAgent:
             if self.fstop_run >= self.cfg.fstop_stop_steps:  # F_stop alone decided (our optional rule)
                 self.view.mode = "stop"
                 return Action.STOP
-            return self._stop_or_verify()
+            return self._stop_or_verify(tm)
         if self.goal_est is not None and self.view.mode == "spin":
             self.queue = []  # the goal was recognised during the look-around
         if self.queue:
@@ -418,12 +434,14 @@ class RNRNavAgent:
 
     def _match(self, obs: Observation) -> LastMileResult:
         """The keypoint estimate, else (``direct_align``) the direct alignment's."""
+        self.match_ncc = None
         res = self._keypoint_match(obs)
         pending = self.goal_est is not None or self._candidate() is not None
         if res.ok or self.aligner is None or not (pending or self.t % max(1, self.cfg.direct_every) == 0):
             return res
         a = self.aligner.estimate(gray_image(obs.rgb), obs.depth)
         if a.ok:
+            self.match_ncc = a.ncc
             return LastMileResult(True, res.matches, 0, f"direct: {a.reason}", a.goal_cam, a.R_goal_cur)
         return replace(res, reason=f"{res.reason}; direct: {a.reason}")
 
@@ -464,11 +482,15 @@ class RNRNavAgent:
         self.last_ok_step, self.last_ok_distance, self.verify_steps, self.verify_scan = self.t, res.distance, 0, 0
         self.view.last_mile = f"ok (confirmed): {_how(res)}, {res.distance:.2f} m"
 
-    def _stop_or_verify(self) -> Action:
+    def _stop_or_verify(self, tm: dict) -> Action:
         """STOP when a match made at this step confirms the goal is near; otherwise turn to the goal heading and look,
         and reject the estimate when that finds nothing (``verify_stop``)."""
         c = self.cfg
-        if not c.verify_stop or (self.last_ok_step == self.t and self.last_ok_distance < c.verify_distance):
+        strong = self.match_ncc is None or self.match_ncc >= c.stop_min_ncc
+        if not c.verify_stop or (self.last_ok_step == self.t and self.last_ok_distance < c.verify_distance
+                                 and strong):
+            if not self._render_check_passes(tm):
+                return Action.TURN_LEFT
             self.view.mode = "stop"
             return Action.STOP
         self.view.mode = "verify"
@@ -482,7 +504,21 @@ class RNRNavAgent:
         self._reject_goal()
         return Action.TURN_LEFT
 
-    def _reject_goal(self) -> None:
+    def _render_check_passes(self, tm: dict) -> bool:
+        """``render_check``: the map rendered at the estimated goal camera agrees with the goal view (else the
+        estimate is rejected); True when the check is off or has no goal heading."""
+        if self.render_checker is None or self.goal_est is None or self.goal_yaw is None:
+            return True
+        t0 = time.perf_counter()
+        pose = Pose2D(float(self.goal_est[0]), float(self.goal_est[1]), float(self.goal_yaw))
+        res = self.render_checker.check(self.model, self.map_state, pose)
+        tm["render_check"] = (time.perf_counter() - t0) * 1e3
+        if res.ok:
+            return True
+        self._reject_goal(f"rejected: the map rendered at the estimate differs from the goal ({res.reason})")
+        return False
+
+    def _reject_goal(self, why: str = "rejected: no match at the estimated goal") -> None:
         """The goal estimate did not survive verification: forget it and the votes for it, explore again."""
         bad = self.goal_est
         self.rejected.append(bad)
@@ -490,7 +526,7 @@ class RNRNavAgent:
         self.goal_est, self.goal_yaw, self.target, self.plan_cache = None, None, None, None
         self.verify_steps, self.verify_scan, self.lm_failures = 0, 0, 0
         self.view.mode = "explore"
-        self.view.last_mile = "rejected: no match at the estimated goal"
+        self.view.last_mile = why
 
     # ------------------------------------------------------------------------------------------------ exploration
     def _window(self, extra_xz: list[np.ndarray]) -> tuple[int, int, int, int]:
@@ -593,7 +629,7 @@ class RNRNavAgent:
         if len(raw) == 0:
             if self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
                 tm["planning"] = (time.perf_counter() - t0) * 1e3
-                return self._stop_or_verify()
+                return self._stop_or_verify(tm)
             if self.goal_est is None:
                 if self.view.mode == "candidate":  # an unreachable candidate is not approached again
                     self.checked.append(self.target.copy())
@@ -619,7 +655,7 @@ class RNRNavAgent:
             action = Action.MOVE_FORWARD
         near_goal = self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked
         if near_goal and self.collisions >= 2:
-            action = self._stop_or_verify()
+            action = self._stop_or_verify(tm)
         tm["planning"] = (time.perf_counter() - t0) * 1e3
         return action
 

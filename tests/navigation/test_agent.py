@@ -55,12 +55,43 @@ def test_direct_alignment_finds_the_goal_from_the_look_around(setup):
     the look-around, and the agent walks there and STOPs after a verifying match."""
     sim, ep, model = setup
     texts: list[str] = []
-    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12))
+    # the random-init decoder renders nothing like the room (the render check, off by default, is tested below and
+    # in test_render_check.py with the shipped weights)
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, render_check=False))
     for rec in step_episode(sim, agent, ep, default_measures(max_steps=200), max_steps=200):
         texts.append(agent.view.last_mile)
     m = rec.measures
     assert rec.action == Action.STOP and m["success_habitat"] == 1.0
     assert any("direct alignment" in t for t in texts), sorted(set(texts))[:10]
+
+
+def test_weak_direct_alignment_does_not_verify_a_stop(setup):
+    """``stop_min_ncc`` above 1: no direct-alignment match is strong enough to verify a STOP, so the agent, standing at
+    the estimate, turns and looks (verify mode) instead of stopping on one."""
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, render_check=False, stop_min_ncc=1.01))
+    modes, stop_texts = [], []
+    for rec in step_episode(sim, agent, ep, default_measures(max_steps=120), max_steps=120):
+        modes.append(agent.view.mode)
+        if rec.action == Action.STOP:
+            stop_texts.append(agent.view.last_mile)
+    assert "verify" in modes
+    assert not any("direct alignment" in t for t in stop_texts), stop_texts
+
+
+def test_render_check_rejects_an_estimate_the_map_does_not_render(setup):
+    """With the random-init decoder the map rendered at the (correct) goal estimate cannot match the goal view, so
+    the check rejects it before the STOP: the agent explores on instead of stopping."""
+    sim, ep, model = setup
+    texts: list[str] = []
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, render_check=True))
+    for rec in step_episode(sim, agent, ep, default_measures(max_steps=200), max_steps=200):
+        texts.append(agent.view.last_mile)
+        if rec.action == Action.STOP or texts[-1].startswith("rejected"):
+            break
+    assert rec.action != Action.STOP
+    assert any(t.startswith("rejected: the map rendered at the estimate differs") for t in texts), sorted(set(texts))
+    assert len(agent.rejected) >= 1
 
 
 def test_fstop_gate_and_view(setup):
@@ -158,7 +189,7 @@ def test_unverified_estimate_is_rejected_not_stopped_at(setup):
     sim, ep, model = setup
     wrong = ep.start.xz + 1.2 * ep.start.forward_xz()  # 1.2 m ahead of the start, far from the goal
     agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2)), _FakeMatcher(sim, wrong, answers=2))
-    recs = list(step_episode(sim, agent, ep, default_measures(max_steps=60), max_steps=60))
+    recs = list(step_episode(sim, agent, ep, default_measures(max_steps=200), max_steps=200))
     assert all(r.action != Action.STOP for r in recs)
     assert len(agent.rejected) == 1 and agent.goal_est is None
     assert np.linalg.norm(ep.start.apply(agent.rejected[0]) - wrong) < 0.3

@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from rnr_viz.eval import EvalConfig, ProcessExecutor, SerialExecutor, make_executor, read_results_jsonl, run_resumable
+from rnr_viz.eval import (EpisodeError, EvalConfig, ProcessExecutor, SerialExecutor, make_executor, read_results_jsonl,
+                          run_resumable)
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.tasks.episodes import Episode
 from rnr_viz.tasks.runner import EpisodeResult
@@ -70,3 +71,32 @@ def test_agent_thresholds_are_cli_flags():
     agent = AGENTS["rnr_no_latent"].make(None, cfg)
     assert agent.cfg.latent_look is True and agent.cfg.exploration.mode == "exploration"
     assert EvalConfig().nav.latent_look is False and EvalConfig().nav.corroborated_inliers == 20
+
+
+class ErrorExecutor:
+    """Fails every episode whose id is in ``bad`` (as the real executors report a failed episode)."""
+
+    def __init__(self, bad: set[str]) -> None:
+        self.bad = bad
+
+    def run(self, episodes, cfg):
+        for e in episodes:
+            yield EpisodeError(e.episode_id, "ValueError: boom") if e.episode_id in self.bad else _res(e)
+
+
+def test_a_failing_episode_is_reported_and_the_others_run(tmp_path):
+    eps = [_ep(i) for i in range(4)]
+    jsonl = tmp_path / "run.episodes.jsonl"
+    errors: list[EpisodeError] = []
+    out = run_resumable(eps, EvalConfig(), ErrorExecutor({"e1"}), jsonl, errors=errors)
+    assert [r.episode_id for r in out] == ["e0", "e2", "e3"]
+    assert errors == [EpisodeError("e1", "ValueError: boom")]
+    assert [r.episode_id for r in read_results_jsonl(jsonl)] == ["e0", "e2", "e3"]  # e1 is retried on resume
+    again = FakeExecutor()
+    run_resumable(eps, EvalConfig(), again, jsonl)
+    assert again.seen == ["e1"]
+
+
+def test_serial_executor_turns_a_missing_scene_into_an_episode_error():
+    (res,) = list(SerialExecutor().run([_ep(0)], EvalConfig(agent="random")))
+    assert isinstance(res, EpisodeError) and res.episode_id == "e0" and "none.glb" in res.error
