@@ -17,6 +17,7 @@ import gzip
 import zlib
 import json
 import re
+import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -286,8 +287,6 @@ def run_resumable(episodes: list[Episode], cfg: EvalConfig, executor: EpisodeExe
     """Run the episodes not yet in ``jsonl``, appending each result as it finishes; returns all results of
     ``episodes`` (earlier ones included) in episode order. Episodes that fail (:class:`EpisodeError`) are printed
     to stderr, appended to ``errors`` and left out (not written: a resumed run tries them again)."""
-    import sys
-
     jsonl = Path(jsonl)
     jsonl.parent.mkdir(parents=True, exist_ok=True)
     wanted = {e.episode_id for e in episodes}
@@ -357,8 +356,6 @@ def main(cfg: EvalConfig) -> dict:
 
 def cli(argv: list[str] | None = None) -> int:
     """``python -m rnr_viz.eval``: a bad episode / ids file or agent name prints one error line and returns 2."""
-    import sys
-
     import tyro
 
     cfg = tyro.cli(EvalConfig, args=argv)

@@ -10,14 +10,13 @@ agent's pose against the current view (the map's own rendering error there, as a
 import json
 import sys
 
-import cv2
 import numpy as np
 import torch
 
 from rnr_viz.eval import EvalConfig, SimulatorPool, prepare_episode
-from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.navigation.render_check import GoalRenderCheck
 from rnr_viz.scene.types import Action
 from rnr_viz.tasks.episodes import SPLITS, load_episodes
 from rnr_viz.tasks.measures import default_measures
@@ -32,20 +31,12 @@ for s in SPLITS:
 chosen = chosen[worker::nworkers]
 cfg = EvalConfig(agent="rnr", episodes=path)
 pool = SimulatorPool(cfg)
-K64 = Intrinsics.from_hfov(64, 64)
 
 
 def render_err(agent, pose: Pose2D, rgb: np.ndarray, depth: np.ndarray) -> dict:
-    with torch.no_grad():
-        r, d, _ = agent.model.render(agent.map_state, torch.tensor(pose.as_array(), dtype=torch.float32), K64)
-    r = r.numpy()
-    g = cv2.resize(rgb, (64, 64), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
-    gd = cv2.resize(depth.astype(np.float32), (64, 64), interpolation=cv2.INTER_NEAREST)
-    mse = float(((r - g) ** 2).mean())
-    valid = gd > 0
-    return {"psnr": -10 * np.log10(max(mse, 1e-10)),
-            "depth_l1": float(np.abs(d.numpy()[valid] - gd[valid]).mean()) if valid.any() else None,
-            "empty": float((d.numpy() <= 0).mean())}
+    """The agent's map rendered at ``pose`` against a view: the render check's own measure (64 x 64)."""
+    r = GoalRenderCheck(rgb, depth).check(agent.model, agent.map_state, pose)
+    return {"psnr": r.psnr, "depth_l1": None if np.isnan(r.depth_l1) else r.depth_l1, "rendered": r.rendered}
 
 
 with open(out, "w") as f:
@@ -80,7 +71,6 @@ with open(out, "w") as f:
                 agent.aligner.estimate = wrap_da(agent.aligner.estimate)
 
         agent.reset = patched
-        last_obs = {}
         rec = None
         gen = step_episode(sim, agent, ep, default_measures(max_steps=500), 500)
         for rec in gen:

@@ -100,7 +100,7 @@ class NavAgentConfig:
     stop_min_ncc: float = 0.8
     """Our addition: a direct-alignment match verifies a STOP only when its grey-level NCC is at least this (the
     agent then stands within ``stop_radius`` of the estimate, so a true one aligns near-identical views: on the val
-    split's STOPs, correct ones 0.89-0.98, ones 2-7 m from the goal 0.53-0.79; NAVIGATION.md). A weaker match
+    split's STOPs, correct ones 0.82-0.98, ones 1.9-6.6 m from the goal 0.53-0.81; NAVIGATION.md). A weaker match
     counts as a failed look (the verification scan moves on)."""
     render_check: bool = False
     """Our optional addition (off: measured no better): before STOPping, render the RNR-Map at the estimated goal
