@@ -25,7 +25,7 @@ def load_models(autoencoder: str, localizer: str, variant: str, seed: int = 0) -
     model = load_checkpoint(ae)
     lp = Path(localizer) if localizer else default_localizer_path(variant)
     if lp.is_file():
-        return model, load_localizer(lp), {"autoencoder": str(ae), "localizer": str(lp)}
+        return model, load_localizer(lp, model.encoder_fingerprint()), {"autoencoder": str(ae), "localizer": str(lp)}
     print(f"warning: no localizer weights at {lp}: using the UNTRAINED F_loc (raw correlation)")
     torch.manual_seed(seed)
     loc = Localizer(LocalizerConfig()).eval()

@@ -4,6 +4,7 @@ Each model module (``rnr_map``, ``localizer``, ``stopper``) keeps its own format
 these helpers, so missing, corrupt, foreign and mismatched files fail the same clear way everywhere.
 """
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -46,3 +47,24 @@ def load_weights(module: nn.Module, payload: dict[str, Any], path: str | Path) -
     except RuntimeError as e:
         raise ValueError(f"weights in {path} do not match their config: {e}") from e
     return module.eval()
+
+
+def state_fingerprint(module: nn.Module) -> str:
+    """16 hex digits of SHA-256 over a module's state (names, shapes, float32 values): identifies exact weights."""
+    h = hashlib.sha256()
+    for name, t in sorted(module.state_dict().items()):
+        h.update(name.encode())
+        h.update(str(tuple(t.shape)).encode())
+        h.update(t.detach().to(torch.float32).contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+def check_encoder_fingerprint(meta: dict[str, Any] | None, fingerprint: str | None, what: str, path: str | Path) -> None:
+    """ValueError when ``meta`` records the encoder a network was trained on (``encoder_fingerprint``) and the
+    encoder it is about to be used with (``fingerprint``) differs: its inputs would be another encoder's latents."""
+    trained_on = (meta or {}).get("encoder_fingerprint")
+    if fingerprint is None or trained_on is None or trained_on == fingerprint:
+        return
+    raise ValueError(f"{what} {path} was trained on the latents of encoder {trained_on}, but the autoencoder in use has "
+                     f"encoder {fingerprint}: retrain it on this autoencoder (python -m rnr_viz.train ... "
+                     f"--autoencoder/--weights PATH) or load the autoencoder it was trained with")

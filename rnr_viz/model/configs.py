@@ -6,7 +6,7 @@ Defaults are the measured choices documented in ``rnr_viz/model/MODEL_CARD.md``.
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from rnr_viz.conventions import LATENT_DIM, MAP_CELL_SIZE, MAP_CELLS, MAX_DEPTH
+from rnr_viz.conventions import CAMERA_HEIGHT, HFOV_DEG, LATENT_DIM, MAP_CELL_SIZE, MAP_CELLS, MAX_DEPTH
 
 
 @dataclass(frozen=True)
@@ -23,6 +23,17 @@ class EncoderConfig:
     """Latent dimension D."""
     max_depth: float = MAX_DEPTH
     """Depth normaliser, metres (input channel = depth / max_depth)."""
+    height_input: bool = False
+    """Add a fifth input channel: each pixel's height above the floor (from its depth, the camera's height and the
+    vertical field of view; ``height / height_scale``, 0 on invalid depth). A map cell averages everything seen in its
+    0.25 m column (floor and wall); knowing each pixel's height, the encoder can keep them in different channels.
+    Off for the shipped weights (trained on RGB-D alone)."""
+    hfov_deg: float = HFOV_DEG
+    """Horizontal field of view of the input images, degrees (square pixels, principal point at the centre)."""
+    camera_height: float = CAMERA_HEIGHT
+    """Camera height above the floor, metres (no tilt)."""
+    height_scale: float = 3.0
+    """Height normaliser of the height channel, metres."""
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
 """Encoder theta_enc of RNR-Map (paper Sec. 3 / supp. A): RGB-D image -> L2-normalised per-pixel latent features.
 
-3x3 conv 4 -> stem, one down-sampling residual block stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch
+3x3 conv 4 (RGB-D; 5 with the optional per-pixel height channel) -> stem, one down-sampling residual block stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch
 norm. Output at half the input resolution (64 x 64 for 128 x 128 inputs), each pixel's feature of unit L2 norm.
 """
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -27,13 +29,24 @@ class DownResBlock(nn.Module):
         return F.leaky_relu(h + self.skip(x), 0.2)
 
 
+def pixel_height(
+    depth: Float[torch.Tensor, "B H W"], hfov_deg: float, camera_height: float
+) -> Float[torch.Tensor, "B H W"]:
+    """Height above the floor (metres) of each pixel's 3-D point: camera frame +Y points down, pixel centres at
+    ``v + 0.5``, ``fy = fx = (W / 2) / tan(hfov / 2)``, ``cy = H / 2`` (``conventions``); z-depth ``depth``."""
+    H, W = depth.shape[-2:]
+    fy = (W / 2) / math.tan(math.radians(hfov_deg) / 2)
+    slope = (torch.arange(H, dtype=depth.dtype, device=depth.device) + 0.5 - H / 2) / fy  # (H,) camera y / z
+    return camera_height - slope[:, None] * depth
+
+
 class Encoder(nn.Module):
     """theta_enc: ``(rgb (B,3,H,W) in [0,1], depth (B,H,W) metres) -> feat (B,D,H/2,W/2)``, unit norm per pixel."""
 
     def __init__(self, cfg: EncoderConfig = EncoderConfig()) -> None:
         super().__init__()
         self.cfg = cfg
-        self.stem = nn.Conv2d(cfg.in_channels, cfg.stem_channels, 3, padding=1)
+        self.stem = nn.Conv2d(cfg.in_channels + int(cfg.height_input), cfg.stem_channels, 3, padding=1)
         self.block = DownResBlock(cfg.stem_channels, cfg.block_channels)
         self.out = nn.Conv2d(cfg.block_channels, cfg.out_channels, 1)
         # channels-last convolutions measured ~2x faster on this CPU (MODEL_CARD.md)
@@ -47,7 +60,12 @@ class Encoder(nn.Module):
         if rgb.ndim != 4 or rgb.shape[1] != 3 or depth.shape != (rgb.shape[0], *rgb.shape[2:]):
             raise ValueError(f"expected rgb (B,3,H,W) and depth (B,H,W), got {tuple(rgb.shape)}, {tuple(depth.shape)}")
         d = torch.nan_to_num(depth, nan=0.0).clamp(0.0, self.cfg.max_depth) / self.cfg.max_depth
-        x = torch.cat([rgb, d.unsqueeze(1)], 1).contiguous(memory_format=torch.channels_last)
+        chans = [rgb, d.unsqueeze(1)]
+        if self.cfg.height_input:
+            valid = (depth > 0) & torch.isfinite(depth)
+            h = pixel_height(d * self.cfg.max_depth, self.cfg.hfov_deg, self.cfg.camera_height)
+            chans.append(torch.where(valid, h / self.cfg.height_scale, torch.zeros_like(h)).unsqueeze(1))
+        x = torch.cat(chans, 1).contiguous(memory_format=torch.channels_last)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             x = F.leaky_relu(self.stem(x), 0.2)
             x = self.block(x)

@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from jaxtyping import Float
 from torch import nn
 
-from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
+from rnr_viz.model.checkpoint import check_encoder_fingerprint, load_weights, read_payload, save_module
 from rnr_viz.model.query import QUERY_CELLS, rotate_all
 
 if TYPE_CHECKING:
@@ -375,9 +375,11 @@ def save_localizer(loc: Localizer, path: str | Path, meta: dict[str, Any] | None
     return save_module(loc, loc.cfg.to_dict(), LOCALIZER_FORMAT, path, meta)
 
 
-def load_localizer(path: str | Path) -> Localizer:
-    """Rebuild F_loc from a checkpoint (eval mode); FileNotFoundError / ValueError name the path."""
+def load_localizer(path: str | Path, encoder_fingerprint: str | None = None) -> Localizer:
+    """Rebuild F_loc from a checkpoint (eval mode); FileNotFoundError / ValueError name the path. With
+    ``encoder_fingerprint`` (``RNRMap.encoder_fingerprint()``), ValueError when it was trained on another encoder."""
     p = read_payload(path, LOCALIZER_FORMAT, "localizer")
+    check_encoder_fingerprint(p.get("meta"), encoder_fingerprint, "F_loc", path)
     return load_weights(Localizer(LocalizerConfig.from_dict(p["config"])), p, path)
 
 

@@ -10,7 +10,7 @@ from torch import nn
 
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import pose2d_to_cam_torch
-from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
+from rnr_viz.model.checkpoint import load_weights, read_payload, save_module, state_fingerprint
 from rnr_viz.model.configs import RNRMapConfig
 from rnr_viz.model.decoder import LatentRenderer, RenderOutput
 from rnr_viz.model.encoder import Encoder
@@ -41,6 +41,10 @@ class RNRMap(nn.Module):
         self.cfg = cfg
         self.encoder = Encoder(cfg.encoder)
         self.renderer = LatentRenderer(cfg.decoder, cfg.map)
+
+    def encoder_fingerprint(self) -> str:
+        """Identifies the encoder's exact weights; F_loc and F_stop checkpoints record the one they were trained on."""
+        return state_fingerprint(self.encoder)
 
     def encode(self, rgb: Float[torch.Tensor, "B 3 H W"], depth: Float[torch.Tensor, "B H W"], bf16: bool = False
                ) -> torch.Tensor:

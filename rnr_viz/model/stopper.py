@@ -27,7 +27,7 @@ import torch.nn.functional as F
 from jaxtyping import Float
 from torch import nn
 
-from rnr_viz.model.checkpoint import load_weights, read_payload, save_module
+from rnr_viz.model.checkpoint import check_encoder_fingerprint, load_weights, read_payload, save_module
 
 STOPPER_FORMAT = 3
 """Version of the checkpoint layout written by :func:`save_stopper`."""
@@ -231,11 +231,13 @@ def save_stopper(model: Stopper, path: str | Path, meta: dict[str, Any] | None =
     return save_module(model, model.cfg.to_dict(), STOPPER_FORMAT, path, meta)
 
 
-def load_stopper(path: str | Path) -> Stopper:
+def load_stopper(path: str | Path, encoder_fingerprint: str | None = None) -> Stopper:
     """Rebuild F_stop from :func:`save_stopper` output (eval mode); FileNotFoundError / ValueError name the path.
     ``model.gate_threshold`` is the probability calibrated on validation at training's end (meta
-    ``gate_threshold``; 0.5 when the checkpoint has none)."""
+    ``gate_threshold``; 0.5 when the checkpoint has none). With ``encoder_fingerprint``
+    (``RNRMap.encoder_fingerprint()``), ValueError when it was trained on another encoder."""
     p = read_payload(path, STOPPER_FORMAT, "F_stop")
+    check_encoder_fingerprint(p.get("meta"), encoder_fingerprint, "F_stop", path)
     model = load_weights(Stopper(StopperConfig.from_dict(p["config"])), p, path)
     model.gate_threshold = float((p.get("meta") or {}).get("gate_threshold", 0.5))
     return model

@@ -24,13 +24,18 @@ def _autoencoder(path: str) -> RNRMap:
 
 
 @functools.lru_cache(maxsize=4)
-def _localizer(path: str):
-    return load_localizer_or_none(Path(path))
+def _localizer(path: str, encoder_fingerprint: str):
+    return load_localizer_or_none(Path(path), encoder_fingerprint)
 
 
 @functools.lru_cache(maxsize=4)
-def _stopper(path: str):
-    return load_stopper_or_none(Path(path))
+def _stopper(path: str, encoder_fingerprint: str):
+    return load_stopper_or_none(Path(path), encoder_fingerprint)
+
+
+@functools.lru_cache(maxsize=4)
+def _fingerprint(ae_path: str) -> str:
+    return _autoencoder(ae_path).encoder_fingerprint()
 
 
 @functools.lru_cache(maxsize=2)
@@ -48,17 +53,19 @@ def make_nav_agent(variant: str, weights: Path | None = None, localizer_weights:
     Raises:
         ValueError: unknown variant.
         FileNotFoundError: the autoencoder checkpoint is missing (the agent cannot map without it).
+        ValueError: F_loc or F_stop weights trained on another encoder than the autoencoder's.
     """
     if variant not in VARIANTS:
         raise ValueError(f"unknown navigation agent {variant!r}; choose from {VARIANTS}")
     ae_path = str(weights or default_weights_path())
     model = _autoencoder(ae_path)
-    stop = _stopper(str(stopper_weights or WEIGHTS_DIR / "stopper.pt"))
+    fp = _fingerprint(ae_path)
+    stop = _stopper(str(stopper_weights or WEIGHTS_DIR / "stopper.pt"), fp)
     cfg = replace(cfg or NavAgentConfig(), seed=seed)
     tracker = _tracker(ae_path) if noise and variant != "rnr_no_track" else None  # frontier: same localization
     if variant == "frontier":
         return frontier_agent(model, cfg, tracker=tracker, stop_prob_fn=stop)
-    latent = _localizer(str(localizer_weights or WEIGHTS_DIR / "localizer_nav.pt"))
+    latent = _localizer(str(localizer_weights or WEIGHTS_DIR / "localizer_nav.pt"), fp)
     mode = {"rnr_no_latent": "exploration", "rnr_latent_only": "latent"}.get(variant, "both")
     if mode == "latent" and latent is None:
         raise FileNotFoundError("rnr_latent_only needs the nav F_loc weights (--localizer-weights)")

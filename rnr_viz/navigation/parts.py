@@ -121,32 +121,29 @@ def stop_prob_from_stopper(stopper: torch.nn.Module) -> StopperProb:
     return StopperProb(stopper)
 
 
-def load_localizer_or_none(path: Path | None) -> LatentScoreFn | None:
-    """The nav F_loc as a latent-score callable, or None (logged: latent score off) when ``path`` is missing."""
+def load_localizer_or_none(path: Path | None, encoder_fingerprint: str | None = None) -> LatentScoreFn | None:
+    """The nav F_loc as a latent-score callable, or None (logged: latent score off) when ``path`` is missing.
+    ValueError when it was trained on another encoder than ``encoder_fingerprint``'s (``RNRMap.encoder_fingerprint``)."""
     if path is None or not Path(path).is_file():
         log.warning("nav F_loc weights not found at %s: latent score OFF (exploration score only)", path)
         return None
     import rnr_viz.model.localizer as loc_mod
 
-    if hasattr(loc_mod, "load_localizer"):
-        model = loc_mod.load_localizer(path)
-    else:
-        p = torch.load(path, map_location="cpu", weights_only=True)
-        model = loc_mod.Localizer(loc_mod.LocalizerConfig.from_dict(p["config"]))
-        model.load_state_dict(p["state_dict"])
+    model = loc_mod.load_localizer(path, encoder_fingerprint)
     log.info("nav F_loc loaded from %s", path)
     return latent_score_from_localizer(model.eval())
 
 
-def load_stopper_or_none(path: Path | None) -> StopProbFn | None:
-    """F_stop as a callable, or None (logged: last mile gated by keypoint matching alone) when ``path`` is missing."""
+def load_stopper_or_none(path: Path | None, encoder_fingerprint: str | None = None) -> StopProbFn | None:
+    """F_stop as a callable, or None (logged: last mile gated by keypoint matching alone) when ``path`` is missing.
+    ValueError when it was trained on another encoder than ``encoder_fingerprint``'s."""
     if path is None or not Path(path).is_file():
         log.warning("F_stop weights not found at %s: F_stop OFF (keypoint matching tried every step)", path)
         return None
     from rnr_viz.model.stopper import load_stopper
 
     log.info("F_stop loaded from %s", path)
-    return stop_prob_from_stopper(load_stopper(path))
+    return stop_prob_from_stopper(load_stopper(path, encoder_fingerprint))
 
 
 @dataclass

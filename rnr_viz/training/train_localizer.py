@@ -172,6 +172,7 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
     log_path = out / "log.jsonl"
     (out / "config.json").write_text(json.dumps(asdict(cfg), indent=2))
     metrics: dict[str, float] = {}
+    enc_fp = train_s.model.encoder_fingerprint()  # recorded: F_loc only works on this encoder's latents
     t0, s0 = time.perf_counter(), step
     loc.train()
     with open(log_path, "a") as log, tqdm(total=cfg.steps, initial=step, desc=f"localizer-{cfg.variant}") as bar:
@@ -196,7 +197,8 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
             if step % cfg.ckpt_every == 0 or step == cfg.steps:
                 log.flush()
                 save_state(ckpt, loc, opt, step, rng, cfg)
-                save_localizer(loc, out / "localizer.pt", {"step": step, "train_config": asdict(cfg), **metrics})
+                save_localizer(loc, out / "localizer.pt", {"step": step, "train_config": asdict(cfg),
+                                                          "encoder_fingerprint": enc_fp, **metrics})
                 plot_curves(read_jsonl(log_path), ["loss", "kl", "heading_ce", "val_r050", "val_heading_head"],
                             out / "loss_curve.png")
     return metrics

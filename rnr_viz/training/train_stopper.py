@@ -301,6 +301,7 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
     out.mkdir(parents=True, exist_ok=True)
     rng = seed_everything(cfg.seed)
     ae = (ae or load_autoencoder(cfg.weights)).eval()
+    enc_fp = ae.encoder_fingerprint()  # recorded: F_stop only works on this encoder's latents
     root = Path(cfg.data_root)
     train_sampler = train_sampler or StopperSampler(_scenes(root, "train", cfg.max_scenes), cfg)
     val_sampler = val_sampler or StopperSampler(_scenes(root, "val", cfg.max_scenes), cfg)
@@ -353,7 +354,8 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
                             "scheduler": sched.state_dict(), "step": step,
                             "np_rng": json.dumps(rng.bit_generator.state)}, ckpt.with_suffix(".tmp"))
                 ckpt.with_suffix(".tmp").replace(ckpt)
-                save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})
+                save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg),
+                                                       "encoder_fingerprint": enc_fp, **metrics})
                 plot_curves(read_jsonl(out / "log.jsonl"), ["loss", "acc", "val_bce", "val_acc", "val_auc"],
                             out / "loss_curve.png")
     if val is not None:  # the final weights with their validation metrics and the calibrated gate
@@ -362,7 +364,8 @@ def train(cfg: StopperTrainConfig, ae: RNRMap | None = None, train_sampler: Stop
         thr = gate_threshold(prob, val["y"], cfg.gate_recall)
         passing = float((prob[val["y"] < 0.5] >= thr).float().mean())
         metrics = {**metrics, "gate_threshold": thr, "gate_recall": cfg.gate_recall, "gate_negatives_passing": passing}
-        save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg), **metrics})
+        save_stopper(model, out / "stopper.pt", {"step": step, "train_config": asdict(cfg),
+                                               "encoder_fingerprint": enc_fp, **metrics})
         print("final: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
     return metrics
 

@@ -72,7 +72,8 @@ def load_query_localizer(model: RNRMap, path: Path | None = None) -> tuple[Query
     if not path.is_file():
         return None, f"localizer weights not found at {path}"
     try:
-        return QueryLocalizer(model, load_localizer(path)), f"localizer loaded from {path}"
+        return (QueryLocalizer(model, load_localizer(path, model.encoder_fingerprint())),
+                f"localizer loaded from {path}")
     except (OSError, ValueError, RuntimeError, KeyError) as e:
         return None, f"localizer weights at {path} could not be loaded: {e}"
 

@@ -133,3 +133,33 @@ def test_sparse_fuse_frame_equals_dense_register_and_fuse():
     # inputs untouched (states are kept by the app's timeline); a frame with no valid depth changes nothing
     m2, n2 = fuse_frame(sm, sn, feat[0], torch.zeros(8, 8), K, T[0])
     assert torch.equal(m2, sm) and torch.equal(n2, sn) and m2 is not sm
+
+
+def test_pixel_height_matches_unprojection_and_camera_mount():
+    from rnr_viz.geometry.camera import depth_to_points
+    from rnr_viz.geometry.transforms import T_agent_cam
+    from rnr_viz.model.encoder import pixel_height
+
+    K = Intrinsics.from_hfov(12, 16, 90.0)
+    depth = np.random.default_rng(0).uniform(0.5, 6.0, (12, 16))
+    p_cam = depth_to_points(K, depth).reshape(-1, 3)
+    p_agent = p_cam @ T_agent_cam(1.25)[:3, :3].T + T_agent_cam(1.25)[:3, 3]
+    h = pixel_height(torch.from_numpy(depth)[None], 90.0, 1.25)[0].numpy()
+    assert np.allclose(h.reshape(-1), p_agent[:, 1], atol=1e-9)  # agent +Y up, origin on the floor
+
+
+def test_height_input_encoder_uses_the_height_channel():
+    torch.manual_seed(0)
+    enc = Encoder(EncoderConfig(height_input=True))
+    assert enc.stem.in_channels == 5
+    rgb = torch.rand(1, 3, 32, 32)
+    depth = torch.rand(1, 32, 32) * 5 + 0.5
+    f = enc(rgb, depth)
+    assert f.shape == (1, 32, 16, 16) and torch.allclose(f.norm(dim=1), torch.ones(1, 16, 16), atol=1e-5)
+    # the same image seen by a camera mounted higher: only the height channel changes, so must the features
+    higher = Encoder(EncoderConfig(height_input=True, camera_height=2.0))
+    higher.load_state_dict(enc.state_dict())
+    assert not torch.allclose(higher(rgb, depth), f, atol=1e-4)
+    # invalid depth gives height 0 (not the camera height): a zero-depth image is independent of the mount
+    zero = torch.zeros(1, 32, 32)
+    assert torch.allclose(higher(rgb, zero), enc(rgb, zero), atol=1e-6)

@@ -74,3 +74,40 @@ def test_integrate_and_render_full_image():
         img, d, op = model.render(state, torch.zeros(3), K)
     assert n1 == 64 and state.counts.sum() == 128  # 8x8 feature pixels per frame
     assert img.shape == (16, 16, 3) and d.shape == (16, 16) and op.max() > 0
+
+
+def test_encoder_fingerprint_guards_networks_trained_on_another_encoder(tmp_path):
+    from rnr_viz.model.localizer import Localizer, LocalizerConfig, load_localizer, save_localizer
+    from rnr_viz.model.stopper import Stopper, StopperConfig, load_stopper, save_stopper
+
+    torch.manual_seed(0)
+    a, b = RNRMap(RNRMapConfig()), RNRMap(RNRMapConfig())
+    fa, fb = a.encoder_fingerprint(), b.encoder_fingerprint()
+    assert fa != fb and len(fa) == 16 and fa == a.encoder_fingerprint()  # deterministic, weight-dependent
+    b.encoder.load_state_dict(a.encoder.state_dict())
+    assert b.encoder_fingerprint() == fa  # the encoder's weights alone decide it (decoders differ)
+    with torch.no_grad():
+        b.encoder.out.bias[0] += 1e-3
+    fb = b.encoder_fingerprint()
+    assert fb != fa
+    lp = save_localizer(Localizer(LocalizerConfig()), tmp_path / "loc.pt", {"encoder_fingerprint": fa})
+    sp = save_stopper(Stopper(StopperConfig()), tmp_path / "stop.pt", {"encoder_fingerprint": fa})
+    load_localizer(lp, fa), load_stopper(sp, fa), load_localizer(lp), load_stopper(sp)  # match / unchecked: fine
+    with pytest.raises(ValueError, match="trained on the latents of encoder"):
+        load_localizer(lp, fb)
+    with pytest.raises(ValueError, match="F_stop .* trained on"):
+        load_stopper(sp, fb)
+
+
+def test_shipped_localizers_and_stopper_were_trained_on_the_shipped_encoder():
+    """Swapping the autoencoder without retraining F_loc / F_stop would feed them another encoder's latents."""
+    from rnr_viz.model.localizer import default_localizer_path, load_localizer
+    from rnr_viz.model.stopper import default_stopper_path, load_stopper
+
+    fp = load_checkpoint(default_weights_path()).encoder_fingerprint()
+    for variant in ("loc", "nav"):
+        load_localizer(default_localizer_path(variant), fp)
+        meta = torch.load(default_localizer_path(variant), map_location="cpu", weights_only=True)["meta"]
+        assert meta["encoder_fingerprint"] == fp
+    load_stopper(default_stopper_path(), fp)
+    assert torch.load(default_stopper_path(), map_location="cpu", weights_only=True)["meta"]["encoder_fingerprint"] == fp
