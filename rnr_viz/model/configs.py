@@ -83,6 +83,21 @@ class DecoderConfig:
     evaluated in later groups."""
     stop_transmittance: float = 1e-3
     """Early ray termination threshold."""
+    context_layers: int = 0
+    """3x3 convolutions over the latent map before the lookup (0 = none): ``table = latent + conv(latent, observed)``
+    on observed cells, the last layer zero-initialised (starts as the plain lookup). A sample then also sees the
+    cells around its own (2 layers: 5 x 5 cells), e.g. the floor colour of the floor-only cells next to a wall's
+    column, which the column's own latent averages with the wall's."""
+    context_width: int = 64
+    """Hidden channels of the context convolutions."""
+    latent_to_mlp: bool = False
+    """Concatenate the interpolated latent to the MLP's input (besides modulating its layers): the first layer then
+    reads the latent linearly instead of only through the modulation of the position encoding."""
+    latent_to_head: bool = False
+    """Composite the interpolated latent along the ray with the rendering weights and feed it to the colour head
+    next to the accumulated feature: a direct path from the cell's latent to the pixel colour. (The shipped latents
+    hold the cells' colours (an MLP probe reads a cell's mean colour from its latent with R^2 0.94) that the
+    modulation-only decoder rendered desaturated.)"""
 
 
 @dataclass(frozen=True)

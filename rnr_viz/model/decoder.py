@@ -8,6 +8,9 @@ the z-depth; a per-pixel colour head ``Linear(F+dir -> 64) ReLU Linear(64 -> 3) 
 composited over a grey background. Samples whose nearest cell is unobserved (count 0) or outside the map have
 density 0 and are never evaluated, so unobserved space renders empty (grey, opacity 0, depth 0).
 
+Optional (``DecoderConfig``): ``context_layers`` 3x3 convolutions over the latent map before the lookup
+(:class:`LatentContext`, the shipped weights use 2), ``latent_to_mlp`` / ``latent_to_head`` direct latent paths.
+
 Speed choices (measured, see MODEL_CARD.md): few samples (32 stratified over [0.1, 8] m), a narrow MLP, all samples
 of all rays in one batch per marching group, rays that saturated (transmittance < 1e-3) dropped from later groups,
 the affine style computed per sample from the interpolated latent (identical to interpolating per-cell styles
@@ -102,6 +105,36 @@ class ModulatedMLP(nn.Module):
         return x
 
 
+class LatentContext(nn.Module):
+    """``latent + convs(cat(latent, observed))`` on observed cells (zero elsewhere), computed on the observed
+    cells' bounding box grown by the receptive field; the last conv starts at zero (identity at initialisation)."""
+
+    def __init__(self, latent_dim: int, width: int, layers: int) -> None:
+        super().__init__()
+        dims = [latent_dim + 1] + [width] * (layers - 1) + [latent_dim]
+        self.convs = nn.ModuleList(nn.Conv2d(i, o, 3, padding=1) for i, o in zip(dims[:-1], dims[1:]))
+        nn.init.zeros_(self.convs[-1].weight)
+        nn.init.zeros_(self.convs[-1].bias)
+        self.margin = layers
+
+    def forward(self, latent_map: Float[torch.Tensor, "D Hm Wm"], observed: Float[torch.Tensor, "Hm Wm"]
+                ) -> Float[torch.Tensor, "D Hm Wm"]:
+        rows, cols = observed.nonzero(as_tuple=True)
+        if rows.numel() == 0:
+            return latent_map
+        Hm, Wm = observed.shape
+        r0, r1 = max(int(rows.min()) - self.margin, 0), min(int(rows.max()) + self.margin + 1, Hm)
+        c0, c1 = max(int(cols.min()) - self.margin, 0), min(int(cols.max()) + self.margin + 1, Wm)
+        m = observed[r0:r1, c0:c1].to(latent_map.dtype)
+        x = torch.cat([latent_map[:, r0:r1, c0:c1], m[None]], 0)[None]
+        for i, conv in enumerate(self.convs):
+            x = conv(x)
+            if i < len(self.convs) - 1:
+                x = F.leaky_relu(x, 0.2)
+        crop = (latent_map[:, r0:r1, c0:c1] + x[0]) * m
+        return F.pad(crop, (c0, Wm - c1, r0, Hm - r1))
+
+
 class LatentRenderer(nn.Module):
     """F_dec: render RGB, z-depth and opacity of arbitrary rays from a latent map (D, Hm, Wm) and counts (Hm, Wm)."""
 
@@ -110,11 +143,14 @@ class LatentRenderer(nn.Module):
         self.cfg, self.map_cfg = cfg, map_cfg
         pos_dim = 3 * (1 + 2 * cfg.pos_freqs)
         dir_dim = 3 * (1 + 2 * cfg.dir_freqs)
-        self.mlp = ModulatedMLP(cfg.latent_dim, pos_dim, cfg.width, cfg.layers)
+        self.mlp = ModulatedMLP(cfg.latent_dim, pos_dim + cfg.latent_dim * cfg.latent_to_mlp, cfg.width, cfg.layers)
         self.out = nn.Linear(cfg.width, 1 + cfg.feature_dim)
+        # per-sample vector composited along a ray: the MLP feature (+ the latent with ``latent_to_head``)
+        self.acc_dim = cfg.feature_dim + cfg.latent_dim * cfg.latent_to_head
         self.head = nn.Sequential(
-            nn.Linear(cfg.feature_dim + dir_dim, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, 3)
+            nn.Linear(self.acc_dim + dir_dim, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, 3)
         )
+        self.context = LatentContext(cfg.latent_dim, cfg.context_width, cfg.context_layers) if cfg.context_layers else None
         self._compiled_field = None  # set by compile_field()
 
     def prepare(self, latent_map: Float[torch.Tensor, "D Hm Wm"], count: Float[torch.Tensor, "Hm Wm"]) -> PreparedMap:
@@ -122,11 +158,14 @@ class LatentRenderer(nn.Module):
         if D != self.cfg.latent_dim or Hm != Wm or count.shape != (Hm, Wm):
             raise ValueError(f"expected latent (D={self.cfg.latent_dim}, H, H) and count (H, H), got "
                              f"{tuple(latent_map.shape)}, {tuple(count.shape)}")
+        if self.context is not None:
+            latent_map = self.context(latent_map, count > 0)
         table = latent_map.permute(1, 2, 0).reshape(Hm * Wm, D)
         return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size)
 
     def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Density (M,) per metre and feature (M, F) at map-frame points in observed cells.
+        """Density (M,) per metre and feature (M, acc_dim) at map-frame points in observed cells (the MLP feature,
+        followed by the interpolated latent with ``latent_to_head``).
 
         ``bf16`` runs the MLP under CPU bfloat16 autocast (AMX; inference only), outputs back in float32. After a
         successful :meth:`compile_field`, calls without gradient (and without ``bf16``) run the compiled field."""
@@ -177,11 +216,13 @@ class LatentRenderer(nn.Module):
         lz = 2.0 * (rf - torch.floor(rf + 0.5).detach())
         hy = y * (2.0 / self.cfg.height_scale) - 1.0
         enc = positional_encoding(torch.stack([lx, lz, hy], 1), self.cfg.pos_freqs)
+        if self.cfg.latent_to_mlp:
+            enc = torch.cat([enc, q], 1)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             h = self.out(self.mlp(enc, q))
         h = h.to(enc.dtype)
         sigma = F.softplus(h[:, 0] + self.cfg.density_bias)
-        return sigma, h[:, 1:]
+        return sigma, (torch.cat([h[:, 1:], q], 1) if self.cfg.latent_to_head else h[:, 1:])
 
     def sample_depths(self, n: int, generator: torch.Generator | None, like: torch.Tensor) -> torch.Tensor:
         """(n, S) sample parameters: bin midpoints, or stratified jitter when a generator is given (training)."""
@@ -211,7 +252,7 @@ class LatentRenderer(nn.Module):
         norm = dirs.norm(dim=1)
         delta = norm * ((cfg.far - cfg.near) / S)
         trans = origins.new_ones(N)
-        acc_f = origins.new_zeros(N, cfg.feature_dim)
+        acc_f = origins.new_zeros(N, self.acc_dim)
         acc_d = origins.new_zeros(N)
         for g0 in range(0, S, G):
             alive = (trans.detach() > cfg.stop_transmittance).nonzero().squeeze(1) if g0 else None
@@ -231,7 +272,7 @@ class LatentRenderer(nn.Module):
             sigma, feat = self.field(pm, pts[ri, gi], bf16)
             Na, Gc = tg.shape
             tau = tg.new_zeros(Na, Gc).index_put((ri, gi), sigma * sub(delta)[ri])
-            fd = tg.new_zeros(Na, Gc, cfg.feature_dim).index_put((ri, gi), feat)
+            fd = tg.new_zeros(Na, Gc, self.acc_dim).index_put((ri, gi), feat)
             csum = torch.cumsum(tau, 1)
             w = tr.unsqueeze(1) * (torch.exp(tau - csum) - torch.exp(-csum))  # T_i * (1 - exp(-tau_i))
             df = (w.unsqueeze(-1) * fd).sum(1)

@@ -203,7 +203,8 @@ class Tracker:
         if cov < self.cfg.min_coverage or pix.numel() == 0:
             return p0.numpy().astype(np.float64), float("nan"), TrackInfo(True, float("nan"), 0, [], cov)
         renderer = self.model.renderer
-        pm = renderer.prepare(state.latents, state.counts)
+        with torch.no_grad():  # only the pose needs gradients (the map and any context convolutions do not)
+            pm = renderer.prepare(state.latents, state.counts)
 
         def render(pose: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             o, d = camera_rays_map(pose2d_to_cam_torch(pose), K, idx)

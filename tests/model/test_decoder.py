@@ -158,3 +158,48 @@ def test_a_compiled_field_that_fails_later_falls_back(caplog):
         rgb, _, _ = r.render_image(lat, cnt, pose2d_to_cam_torch(torch.tensor([0.1, 0.2, 0.5])),
                                    Intrinsics.from_hfov(8, 8))
     assert rgb.shape == (8, 8, 3) and r._compiled_field is None and "eager field" in caplog.text
+
+
+@pytest.mark.parametrize("kw", [dict(latent_to_head=True), dict(latent_to_mlp=True),
+                                dict(latent_to_head=True, latent_to_mlp=True)])
+def test_latent_paths_render_and_carry_the_latent_to_the_colour(kw):
+    r = _renderer(**kw)
+    lat, cnt = _room_map()
+    K = Intrinsics.from_hfov(8, 8)
+    T = pose2d_to_cam_torch(torch.tensor([0.0, 0.0, 0.3]))
+    rgb, depth, op = r.render_image(lat, cnt, T, K)
+    assert rgb.shape == (8, 8, 3) and ((rgb >= 0) & (rgb <= 1)).all() and op.mean() > 0.1
+    if kw.get("latent_to_head"):
+        assert r.head[0].in_features == 32 + 32 + 3 * (1 + 2 * r.cfg.dir_freqs)
+        # the colour head reads the composited latent directly: its first-layer weights on the latent part get a
+        # gradient from an RGB loss
+        out = r.render_pixels(lat, cnt, T, K, torch.arange(64))
+        out.rgb.sum().backward()
+        assert r.head[0].weight.grad[:, 32:64].abs().sum() > 0
+    if kw.get("latent_to_mlp"):
+        assert r.mlp.weights[0].shape[1] == 3 * (1 + 2 * r.cfg.pos_freqs) + 32
+    # empty space stays empty with the extra paths
+    e_rgb, e_depth, e_op = r.render_image(torch.randn(32, 32, 32), torch.zeros(32, 32), T, K)
+    assert torch.all(e_op == 0) and torch.allclose(e_rgb, torch.full_like(e_rgb, 0.5))
+
+
+def test_context_convolutions_start_as_the_plain_lookup_and_learn():
+    plain = _renderer()
+    ctx = _renderer(context_layers=2, context_width=16)
+    missing, unexpected = ctx.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and all(k.startswith("context.") for k in missing)
+    lat, cnt = _room_map()
+    T = pose2d_to_cam_torch(torch.tensor([0.1, 0.0, 0.3]))
+    K = Intrinsics.from_hfov(8, 8)
+    with torch.no_grad():
+        a = plain.render_image(lat, cnt, T, K)
+        b = ctx.render_image(lat, cnt, T, K)
+    assert all(torch.allclose(x, y, atol=1e-6) for x, y in zip(a, b))  # zero-initialised last layer: identity
+    out = ctx.render_pixels(lat, cnt, T, K, torch.arange(64))
+    out.rgb.sum().backward()
+    assert ctx.context.convs[-1].weight.grad.abs().sum() > 0
+    # unobserved cells stay zero and an empty map stays empty
+    pm = ctx.prepare(lat, cnt)
+    assert torch.all(pm.table[~pm.observed] == 0)
+    e_rgb, _, e_op = ctx.render_image(torch.randn(32, 32, 32), torch.zeros(32, 32), T, K)
+    assert torch.all(e_op == 0)
