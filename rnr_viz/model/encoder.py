@@ -1,15 +1,15 @@
 """Encoder theta_enc of RNR-Map (paper Sec. 3 / supp. A): RGB-D image -> L2-normalised per-pixel latent features.
 
-3x3 conv 4 (RGB-D; 5 with the optional per-pixel height channel) -> stem, one down-sampling residual block stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch
-norm. Output at half the input resolution (64 x 64 for 128 x 128 inputs), each pixel's feature of unit L2 norm.
+3x3 conv 4 (RGB-D; 5 with the optional per-pixel height channel) -> stem, one down-sampling residual block
+stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch norm. Output at half the input resolution (64 x 64 for 128 x 128 inputs), each pixel's feature of unit L2 norm.
 """
-
-import math
 
 import torch
 import torch.nn.functional as F
 from jaxtyping import Float
 from torch import nn
+
+from rnr_viz.geometry.camera import Intrinsics, camera_rays_torch
 
 from rnr_viz.model.configs import EncoderConfig
 
@@ -32,12 +32,11 @@ class DownResBlock(nn.Module):
 def pixel_height(
     depth: Float[torch.Tensor, "B H W"], hfov_deg: float, camera_height: float
 ) -> Float[torch.Tensor, "B H W"]:
-    """Height above the floor (metres) of each pixel's 3-D point: camera frame +Y points down, pixel centres at
-    ``v + 0.5``, ``fy = fx = (W / 2) / tan(hfov / 2)``, ``cy = H / 2`` (``conventions``); z-depth ``depth``."""
+    """Height above the floor (metres) of each pixel's 3-D point for a level camera (camera +Y points down;
+    z-depth ``depth``; intrinsics from ``Intrinsics.from_hfov``, the conventions' pixel centres)."""
     H, W = depth.shape[-2:]
-    fy = (W / 2) / math.tan(math.radians(hfov_deg) / 2)
-    slope = (torch.arange(H, dtype=depth.dtype, device=depth.device) + 0.5 - H / 2) / fy  # (H,) camera y / z
-    return camera_height - slope[:, None] * depth
+    ray_y = camera_rays_torch(Intrinsics.from_hfov(H, W, hfov_deg), depth.device)[..., 1].to(depth.dtype)  # (H, W)
+    return camera_height - ray_y * depth
 
 
 class Encoder(nn.Module):
