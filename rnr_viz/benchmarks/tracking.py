@@ -6,10 +6,14 @@ actions). Estimates are in the map frame anchored at the first pose: raw = compo
 :class:`rnr_viz.model.tracker.TrackedMapper` (odometry -> F_track -> F_map). Metrics per trajectory, averaged: ATE
 RMSE unaligned and after rigid 2-D (Horn / Umeyama) alignment, heading RMSE; time per step of tracking + mapping.
 ``python -m rnr_viz.bench tracking [--trajectories 100 --steps 300 --workers 2]`` (workers run 1 torch thread each).
+With ``--parts-dir DIR`` every finished trajectory is saved to ``DIR/traj_XXXX.npz`` beside the run's configuration;
+a rerun with the same configuration loads them and runs only the missing ones (an interrupted run resumes).
 """
 
 import argparse
 import functools
+import hashlib
+import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -88,6 +92,35 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int]) -> dict:
             "ms": ms, "skipped": skipped}
 
 
+def _config_key(tcfg: dict, ae_path: str, steps: int, seed: int) -> str:
+    """Hash of everything that decides a trajectory's result (the weights by content, not by path)."""
+    h = hashlib.sha256(json.dumps({"tracker": tcfg, "steps": steps, "seed": seed}, sort_keys=True).encode())
+    h.update(Path(ae_path).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _part_path(parts_dir: Path, key: str, idx: int) -> Path:
+    return parts_dir / key / f"traj_{idx:04d}.npz"
+
+
+def save_part(parts_dir: Path, key: str, r: dict) -> None:
+    path = _part_path(parts_dir, key, r["idx"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, scene=r["scene"], idx=r["idx"], gt=r["gt"], raw=r["raw"], est=r["est"],
+             ms=np.asarray(r["ms"]), skipped=r["skipped"])
+    tmp.replace(path)  # atomic: a killed run never leaves a half-written part
+
+
+def load_part(parts_dir: Path, key: str, idx: int) -> dict | None:
+    path = _part_path(parts_dir, key, idx)
+    if not path.exists():
+        return None
+    with np.load(path) as z:
+        return {"scene": int(z["scene"]), "idx": int(z["idx"]), "gt": z["gt"], "raw": z["raw"], "est": z["est"],
+                "ms": z["ms"].tolist(), "skipped": int(z["skipped"])}
+
+
 def trajectory_figure(results: list[dict], path: Path, n: int = 3, size: int = 320) -> Path:
     """GT (green), raw odometry (red) and tracked (blue) paths of the first n trajectories, one panel each."""
     panels = []
@@ -135,6 +168,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--results-dir", default=None)
     ap.add_argument("--figure-dir", default=str(FIG_DIR))
+    ap.add_argument("--parts-dir", default="", help="save / resume finished trajectories here (empty: off)")
     a = ap.parse_args(argv)
     from rnr_viz.scene.splits import split_seeds
 
@@ -147,11 +181,26 @@ def main(argv: list[str] | None = None) -> dict:
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
     t0 = time.perf_counter()
+    parts = Path(a.parts_dir) if a.parts_dir else None
+    key = _config_key(tcfg, ae, a.steps, a.seed) if parts else ""
+    res = [r for r in (load_part(parts, key, j[1]) for j in jobs) if r is not None] if parts else []
+    done = {r["idx"] for r in res}
+    todo = [j for j in jobs if j[1] not in done]
+    if parts:
+        print(f"tracking: {len(done)} trajectories loaded from {parts / key}, {len(todo)} to run", flush=True)
     if a.workers > 1:
         with ProcessPoolExecutor(a.workers) as pool:
-            res = list(pool.map(run_trajectory, jobs))
+            for r in pool.map(run_trajectory, todo):
+                res.append(r)
+                if parts:
+                    save_part(parts, key, r)
+                print(f"tracking: {len(res)}/{len(jobs)} trajectories ({time.perf_counter() - t0:.0f} s)", flush=True)
     else:
-        res = [run_trajectory(j) for j in jobs]
+        for j in todo:
+            res.append(run_trajectory(j))
+            if parts:
+                save_part(parts, key, res[-1])
+            print(f"tracking: {len(res)}/{len(jobs)} trajectories ({time.perf_counter() - t0:.0f} s)", flush=True)
     res.sort(key=lambda r: r["idx"])
     rows = []
     for name, key in (("raw odometry", "raw"), ("F_track + mapping", "est")):
@@ -166,6 +215,7 @@ def main(argv: list[str] | None = None) -> dict:
     fig = trajectory_figure(res, Path(a.figure_dir) / "tracking.png")
     table = format_table(rows, ["method", "trajectories", "steps", "ate_m", "ate_aligned_m", "heading_rmse_deg",
                                 "ms_per_step", "hz", "skipped_frac"])
-    save_results("tracking", {**vars(a), "tracker": tcfg, "wall_s": time.perf_counter() - t0, "figure": str(fig)},
+    save_results("tracking", {**vars(a), "tracker": tcfg, "wall_s": time.perf_counter() - t0, "figure": str(fig),
+                              "resumed_trajectories": len(done)},
                  rows, table, a.results_dir)
     return {"rows": rows}
