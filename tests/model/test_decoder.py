@@ -7,7 +7,7 @@ import torch.nn.functional as F
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import pose2d_to_cam_torch
 from rnr_viz.model.configs import DecoderConfig, MapConfig
-from rnr_viz.model.decoder import LatentRenderer, bilinear_lookup, camera_rays_map
+from rnr_viz.model.decoder import LatentRenderer, bilinear_lookup, camera_rays_map, grid_lookup
 
 MAP = MapConfig(cells=32)
 
@@ -40,6 +40,25 @@ def test_bilinear_lookup_cell_centres_and_grid_sample():
     grid = torch.stack([col / (cells - 1) * 2 - 1, row / (cells - 1) * 2 - 1], -1).view(1, 1, -1, 2)
     ref = F.grid_sample(img, grid, align_corners=True, padding_mode="zeros")[0, :, 0].t()
     assert torch.allclose(ours, ref, atol=1e-4)
+
+
+def test_grid_lookup_equals_bilinear_lookup_with_gradients():
+    cells, s, D = 16, 0.25, 5
+    g = torch.Generator().manual_seed(1)
+    table = torch.randn(cells * cells, D, generator=g, requires_grad=True)
+    # points over the whole map and past its border (zero padding); none on a cell boundary, where the
+    # position gradient is a kink
+    xs = ((torch.rand(400, generator=g) * 2 - 1) * (cells // 2 + 2) * s).requires_grad_()
+    zs = ((torch.rand(400, generator=g) * 2 - 1) * (cells // 2 + 2) * s).requires_grad_()
+    w = torch.randn(400, D, generator=g)
+    ref = bilinear_lookup(table, cells, s, xs, zs)
+    g_ref = torch.autograd.grad((ref * w).sum(), (table, xs, zs))
+    image = table.t().reshape(1, D, cells, cells)
+    ours = grid_lookup(image, s, xs, zs)
+    g_ours = torch.autograd.grad((ours * w).sum(), (table, xs, zs))
+    assert torch.allclose(ours, ref, atol=1e-5)
+    for a, b in zip(g_ours, g_ref):
+        assert torch.allclose(a, b, rtol=1e-3, atol=1e-3)
 
 
 def test_render_shapes_and_image():
