@@ -83,6 +83,10 @@ class DecoderConfig:
     evaluated in later groups."""
     stop_transmittance: float = 1e-3
     """Early ray termination threshold."""
+    small_group_size: int = 16
+    """Group size for batches of fewer than 1,024 rays (tracking's 200-pixel batches, forward + backward): two
+    groups of 16 were 26 % faster than one group of all 32 samples and 5 % faster than groups of 8 (interleaved, 40
+    poses, 1 thread); the result differs from one group only by the terminated rays' remaining < 1e-3 weight."""
     context_layers: int = 0
     """3x3 convolutions over the latent map before the lookup (0 = none): ``table = latent + conv(latent, observed)``
     on observed cells, the last layer zero-initialised (starts as the plain lookup). A sample then also sees the

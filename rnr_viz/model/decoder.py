@@ -268,7 +268,7 @@ class LatentRenderer(nn.Module):
         N = origins.shape[0]
         t = self.sample_depths(N, generator, origins)
         S = cfg.samples
-        G = group_size or (cfg.group_size if N >= 1024 else S)
+        G = group_size or (cfg.group_size if N >= 1024 else cfg.small_group_size)
         norm = dirs.norm(dim=1)
         delta = norm * ((cfg.far - cfg.near) / S)
         trans = origins.new_ones(N)
