@@ -37,13 +37,13 @@ def _model(path: str):
 
 
 @functools.lru_cache(maxsize=2)
-def _simulator(scene_seed: int):
+def _simulator(scene_seed: int, split: str = "test"):
     from rnr_viz.scene.mesh_io import load_scene
     from rnr_viz.scene.simulator import SimConfig, Simulator
     from rnr_viz.scene.splits import scene_path
 
     cfg = SimConfig(actuation_noise=True, odometry_noise=True)
-    return Simulator(load_scene(scene_path("test", scene_seed)), cfg)
+    return Simulator(load_scene(scene_path(split, scene_seed)), cfg)
 
 
 def _actions(sim, rng: np.random.Generator):
@@ -65,11 +65,11 @@ def _actions(sim, rng: np.random.Generator):
             yield a
 
 
-def run_trajectory(job: tuple[int, int, int, dict, str, int, int]) -> dict:
+def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
     """One noisy trajectory: GT, raw-odometry and tracked map-frame poses and per-step times."""
-    scene_seed, idx, steps, tcfg, ae_path, seed, threads = job
+    scene_seed, idx, steps, tcfg, ae_path, seed, threads, split = job
     torch.set_num_threads(threads)
-    model, sim = _model(ae_path), _simulator(scene_seed)
+    model, sim = _model(ae_path), _simulator(scene_seed, split)
     sim.reseed([seed, scene_seed, idx])
     rng = np.random.default_rng([seed, scene_seed, idx])
     obs = sim.reset(sim.sample_navigable_pose(rng, min_clearance=0.3))
@@ -92,9 +92,12 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int]) -> dict:
             "ms": ms, "skipped": skipped}
 
 
-def _config_key(tcfg: dict, ae_path: str, steps: int, seed: int) -> str:
+def _config_key(tcfg: dict, ae_path: str, steps: int, seed: int, split: str = "test") -> str:
     """Hash of everything that decides a trajectory's result (the weights by content, not by path)."""
-    h = hashlib.sha256(json.dumps({"tracker": tcfg, "steps": steps, "seed": seed}, sort_keys=True).encode())
+    cfg = {"tracker": tcfg, "steps": steps, "seed": seed}
+    if split != "test":  # the test split's key stays what it was before the option existed
+        cfg["split"] = split
+    h = hashlib.sha256(json.dumps(cfg, sort_keys=True).encode())
     h.update(Path(ae_path).read_bytes())
     return h.hexdigest()[:16]
 
@@ -166,6 +169,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--split", choices=["train", "val", "test"], default="test",
+                    help="scenes the trajectories walk (tune tracker settings on val, report on test)")
     ap.add_argument("--results-dir", default=None)
     ap.add_argument("--figure-dir", default=str(FIG_DIR))
     ap.add_argument("--parts-dir", default="", help="save / resume finished trajectories here (empty: off)")
@@ -177,12 +182,12 @@ def main(argv: list[str] | None = None) -> dict:
                                       observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
                                       w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
                                       min_gain=a.min_gain))
-    scenes = split_seeds("test")
-    jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads) for i in range(a.trajectories)]
+    scenes = split_seeds(a.split)
+    jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
     t0 = time.perf_counter()
     parts = Path(a.parts_dir) if a.parts_dir else None
-    key = _config_key(tcfg, ae, a.steps, a.seed) if parts else ""
+    key = _config_key(tcfg, ae, a.steps, a.seed, a.split) if parts else ""
     res = [r for r in (load_part(parts, key, j[1]) for j in jobs) if r is not None] if parts else []
     done = {r["idx"] for r in res}
     todo = [j for j in jobs if j[1] not in done]

@@ -34,3 +34,5 @@ def test_config_key_changes_with_tracker_settings_and_weights(tmp_path):
     assert base != tracking._config_key({"pixels": 200}, str(w2), 300, 0)
     assert base != tracking._config_key({"pixels": 200}, str(w1), 200, 0)
     assert base != tracking._config_key({"pixels": 200}, str(w1), 300, 1)
+    assert base == tracking._config_key({"pixels": 200}, str(w1), 300, 0, "test")
+    assert base != tracking._config_key({"pixels": 200}, str(w1), 300, 0, "val")
