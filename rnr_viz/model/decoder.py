@@ -209,7 +209,7 @@ class LatentRenderer(nn.Module):
         if self._compiled_field is not None:
             return True
         try:
-            fn = torch.compile(self._field_eager, dynamic=True)
+            fn = torch.compile(self._field_for_compile, dynamic=True)
             g = torch.Generator().manual_seed(0)
             cells = self.map_cfg.cells
             table = torch.randn(cells * cells, self.cfg.latent_dim, generator=g)
@@ -229,8 +229,21 @@ class LatentRenderer(nn.Module):
 
     def _field_eager(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False
                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._field_impl(pm, p, bf16, gather=False)
+
+    def _field_for_compile(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"]) -> tuple[torch.Tensor, torch.Tensor]:
+        """What :meth:`compile_field` compiles: the lookup as gathers, which inductor fuses with the arithmetic
+        around them (eagerly ``grid_sample`` is faster; compiled, the gathers were 11 % faster than a compiled
+        ``grid_sample``, full render, interleaved A/B)."""
+        return self._field_impl(pm, p, False, gather=True)
+
+    def _field_impl(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool, gather: bool
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
         x, y, z = p.unbind(1)
-        q = grid_lookup(pm.image, pm.cell_size, x, z)
+        if gather:
+            q = bilinear_lookup(pm.table, pm.cells, pm.cell_size, x, z)
+        else:
+            q = grid_lookup(pm.image, pm.cell_size, x, z)
         cf, rf = x / pm.cell_size, z / pm.cell_size
         lx = 2.0 * (cf - torch.floor(cf + 0.5).detach())
         lz = 2.0 * (rf - torch.floor(rf + 0.5).detach())
