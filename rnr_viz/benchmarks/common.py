@@ -75,14 +75,21 @@ def format_table(rows: list[dict[str, Any]], columns: list[str] | None = None) -
     return "\n".join([line(columns), sep, *(line(r) for r in cells)])
 
 
-def save_results(name: str, config: dict[str, Any], results: Any, table: str, out_dir: Path | None = None) -> Path:
-    """Print ``table`` and write ``<out_dir>/<name>.json`` with config, git SHA, machine and results."""
+def save_results(name: str, config: dict[str, Any], results: Any, table: str, out_dir: Path | None = None,
+                 git_start: str | None = None) -> Path:
+    """Print ``table`` and write ``<out_dir>/<name>.json`` with config, git SHA, machine and results.
+
+    ``git_start``: the SHA when a long benchmark started (the code it ran); it is written as ``git``, and the SHA at
+    saving as ``git_at_save`` when the checkout moved on meanwhile."""
     print(table)
     out_dir = Path(out_dir) if out_dir is not None else RESULTS_DIR
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{name}.json"
-    payload = {"benchmark": name, "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "git": git_sha(),
+    now = git_sha()
+    payload = {"benchmark": name, "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "git": git_start or now,
                "machine": machine_info(), "config": config, "results": results, "table": table}
+    if git_start and git_start != now:
+        payload["git_at_save"] = now
     path.write_text(json.dumps(payload, indent=2, default=str))
     print(f"wrote {path}")
     return path

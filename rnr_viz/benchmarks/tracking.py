@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from rnr_viz.benchmarks._locbench import FIG_DIR, ate
-from rnr_viz.benchmarks.common import format_table, save_results
+from rnr_viz.benchmarks.common import format_table, git_sha, save_results
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
 from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> dict:
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
-    t0 = time.perf_counter()
+    t0, git_start = time.perf_counter(), git_sha()
     parts = Path(a.parts_dir) if a.parts_dir else None
     key = _config_key(tcfg, ae, a.steps, a.seed, a.split) if parts else ""
     res = [r for r in (load_part(parts, key, j[1]) for j in jobs) if r is not None] if parts else []
@@ -222,5 +222,5 @@ def main(argv: list[str] | None = None) -> dict:
                                 "ms_per_step", "hz", "skipped_frac"])
     save_results("tracking", {**vars(a), "tracker": tcfg, "wall_s": time.perf_counter() - t0, "figure": str(fig),
                               "resumed_trajectories": len(done)},
-                 rows, table, a.results_dir)
+                 rows, table, a.results_dir, git_start=git_start)
     return {"rows": rows}

@@ -217,7 +217,7 @@ class LatentRenderer(nn.Module):
             with torch.no_grad():
                 for m in (257, 1031):  # two sizes: the dynamic-shape graph is the one reused
                     pts = torch.rand(m, 3, generator=g) * 2.0 - 1.0
-                    got, want = fn(pm, pts), self._field_eager(pm, pts)
+                    got, want = fn(pm, pts), self._field_for_compile(pm, pts)
                     if not all(torch.allclose(a, b, rtol=1e-3, atol=1e-4) for a, b in zip(got, want)):
                         raise RuntimeError("compiled field disagrees with the eager one")
         except Exception as e:  # noqa: BLE001 - no compiler, unsupported platform, ...
