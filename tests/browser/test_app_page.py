@@ -29,9 +29,11 @@ def test_step_and_play_advance_the_counter(page: Page, viewer: RnrVizApp) -> Non
     assert poll(lambda: viewer.state.session.agent_name == "oracle")
     page.get_by_role("button", name="Step", exact=True).click()
     expect(step_field(page)).to_have_value("1", timeout=10_000)
-    viewer.set_speed(3.0)  # slow enough that the short box-room episode is still running when Pause is clicked
+    # 1 step/s: the short box-room episode must still be running when Pause is clicked (at 3 steps/s a CI run on a
+    # slow machine found the episode over and Pause disabled)
+    viewer.set_speed(1.0)
     page.get_by_role("button", name="Play", exact=True).click()
-    assert poll(lambda: viewer.state.step >= 3, timeout_s=20.0)
+    assert poll(lambda: viewer.state.step >= 2, timeout_s=20.0)
     page.get_by_role("button", name="Pause", exact=True).click()
     assert poll(lambda: not viewer.state.playing)
     n = viewer.state.step
