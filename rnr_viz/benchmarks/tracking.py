@@ -11,6 +11,7 @@ a rerun with the same configuration loads them and runs only the missing ones (a
 """
 
 import argparse
+import contextlib
 import functools
 import hashlib
 import json
@@ -193,18 +194,11 @@ def main(argv: list[str] | None = None) -> dict:
     todo = [j for j in jobs if j[1] not in done]
     if parts:
         print(f"tracking: {len(done)} trajectories loaded from {parts / key}, {len(todo)} to run", flush=True)
-    if a.workers > 1:
-        with ProcessPoolExecutor(a.workers) as pool:
-            for r in pool.map(run_trajectory, todo):
-                res.append(r)
-                if parts:
-                    save_part(parts, key, r)
-                print(f"tracking: {len(res)}/{len(jobs)} trajectories ({time.perf_counter() - t0:.0f} s)", flush=True)
-    else:
-        for j in todo:
-            res.append(run_trajectory(j))
+    with ProcessPoolExecutor(a.workers) if a.workers > 1 else contextlib.nullcontext() as pool:
+        for r in (pool.map if pool is not None else map)(run_trajectory, todo):
+            res.append(r)
             if parts:
-                save_part(parts, key, res[-1])
+                save_part(parts, key, r)
             print(f"tracking: {len(res)}/{len(jobs)} trajectories ({time.perf_counter() - t0:.0f} s)", flush=True)
     res.sort(key=lambda r: r["idx"])
     rows = []

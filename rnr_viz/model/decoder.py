@@ -181,7 +181,8 @@ class LatentRenderer(nn.Module):
         if self.context is not None:
             latent_map = self.context(latent_map, count > 0)
         table = latent_map.permute(1, 2, 0).reshape(Hm * Wm, D)
-        return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size)
+        return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size,
+                           image=latent_map.unsqueeze(0))  # already the image layout: no second copy
 
     def field(self, pm: PreparedMap, p: Float[torch.Tensor, "M 3"], bf16: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Density (M,) per metre and feature (M, acc_dim) at map-frame points in observed cells (the MLP feature,

@@ -1,7 +1,8 @@
 """Encoder theta_enc of RNR-Map (paper Sec. 3 / supp. A): RGB-D image -> L2-normalised per-pixel latent features.
 
 3x3 conv 4 (RGB-D; 5 with the optional per-pixel height channel) -> stem, one down-sampling residual block
-stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch norm. Output at half the input resolution (64 x 64 for 128 x 128 inputs), each pixel's feature of unit L2 norm.
+stem -> block, 1x1 conv block -> D, LeakyReLU(0.2), no batch norm. Output at half the input resolution (64 x 64
+for 128 x 128 inputs), each pixel's feature of unit L2 norm.
 """
 
 import torch
@@ -10,7 +11,6 @@ from jaxtyping import Float
 from torch import nn
 
 from rnr_viz.geometry.camera import Intrinsics, camera_rays_torch
-
 from rnr_viz.model.configs import EncoderConfig
 
 
