@@ -35,9 +35,10 @@ class TrackerConfig:
     """Sampled pixels per frame (valid depth only)."""
     iterations: int = 10
     """Adam steps per frame."""
-    lr: float = 1e-3
-    """Adam learning rate (metres per step, roughly); the reference's 1e-3 (larger rates measured worse with a
-    half-trained decoder; re-measure with ``python -m rnr_viz.bench tracking --lr``)."""
+    lr: float = 2e-3
+    """Adam learning rate (metres per step, roughly). 2e-3 measured best with the shipped decoder: 100 test
+    trajectories ATE 0.342 m vs 0.379 m at the reference's 1e-3 (LOCALIZER_CARD.md; re-measure with
+    ``python -m rnr_viz.bench tracking --lr``)."""
     yaw_scale: float = 1.0
     """yaw = yaw_0 + yaw_scale * theta (radians per unit of the optimised parameter)."""
     w_depth: float = 1.0
