@@ -91,6 +91,23 @@ class DistanceToGoal(_Base):
         self._value = self._measure(sim)
 
 
+class MinDistanceToGoal(_Base):
+    """Closest the agent came to the goal so far, metres (the minimum of a :class:`DistanceToGoal` over the
+    episode, start included): tells a timeout that never got near its goal from one that passed it."""
+
+    def __init__(self, distance: DistanceToGoal) -> None:
+        super().__init__()
+        self.distance = distance
+        self.name = "min_" + distance.name
+
+    def reset(self, episode: Episode, sim) -> None:
+        self._value = self.distance.value
+
+    def update(self, sim, action: Action) -> None:
+        self._check()
+        self._value = min(self._value, self.distance.value)
+
+
 class PathLength(_Base):
     """Summed length of the ground-truth positions' displacements, metres (SPL's p: what the agent actually moved)."""
 
@@ -255,10 +272,11 @@ class Measurements:
 
 def default_measures(max_steps: int = MAX_EPISODE_STEPS, radius: float = SUCCESS_DISTANCE) -> Measurements:
     """The protocol's measures: geodesic and Euclidean distance to goal, path length, steps, both successes, their
-    SPLs and soft-SPL (names: distance_to_goal, euclidean_distance_to_goal, path_length, steps, success_nrns,
-    success_habitat, spl_nrns, spl_habitat, soft_spl)."""
+    SPLs, soft-SPL and the closest Euclidean approach (names: distance_to_goal, euclidean_distance_to_goal,
+    path_length, steps, success_nrns, success_habitat, spl_nrns, spl_habitat, soft_spl,
+    min_euclidean_distance_to_goal)."""
     geo, euc, length, steps = DistanceToGoal(True), DistanceToGoal(False), PathLength(), StepCount()
     s_nrns = SuccessNRNS(euc, steps, radius, max_steps)
     s_hab = SuccessHabitat(geo, radius)
     return Measurements([geo, euc, length, steps, s_nrns, s_hab, SPL(s_nrns, length), SPL(s_hab, length),
-                         SoftSPL(geo, length)])
+                         SoftSPL(geo, length), MinDistanceToGoal(euc)])

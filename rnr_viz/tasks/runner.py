@@ -56,6 +56,8 @@ class EpisodeResult:
     stopped: bool
     """Whether the agent called STOP (else it hit the step limit)."""
     seconds: float
+    min_euclidean: float = math.nan
+    """Closest Euclidean approach to the goal during the episode (NaN in rows written before the field existed)."""
 
 
 def step_episode(sim, agent: Agent, episode: Episode, measures: Measurements,
@@ -99,6 +101,7 @@ def run_episode(sim, agent: Agent, episode: Episode, measures: Measurements | No
         final_distance=v["distance_to_goal"], final_euclidean=v["euclidean_distance_to_goal"],
         path_length=v["path_length"], geodesic_distance=episode.geodesic_distance, steps=last.step,
         stopped=last.action == Action.STOP, seconds=time.perf_counter() - t0,
+        min_euclidean=v.get("min_euclidean_distance_to_goal", math.nan),
     )
 
 

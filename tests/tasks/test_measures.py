@@ -12,6 +12,7 @@ from rnr_viz.tasks.episodes import Episode
 from rnr_viz.tasks.measures import (
     SPL,
     DistanceToGoal,
+    MinDistanceToGoal,
     PathLength,
     SoftSPL,
     StepCount,
@@ -43,8 +44,8 @@ ACTIONS = [Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.STOP]
 EPISODE = Episode("e", "room.glb", START, GOAL, 0.0, 1.0, 1.0, "straight", "easy")
 
 
-def _run(actions=ACTIONS, max_steps: int = 500):
-    sim = ScriptedSim(POSES)
+def _run(actions=ACTIONS, max_steps: int = 500, poses=POSES):
+    sim = ScriptedSim(poses)
     ms = default_measures(max_steps=max_steps)
     ms.reset(EPISODE, sim)
     history = [ms.values()]
@@ -90,3 +91,14 @@ def test_call_order_and_dependency_checks() -> None:
     assert SPL(SuccessHabitat(geo), PathLength()).name == "spl_habitat"
     assert SoftSPL(geo, PathLength()).name == "soft_spl"
     assert math.isnan(geo.initial)
+
+
+def test_min_distance_keeps_the_closest_approach() -> None:
+    # passes 0.2 m from the goal at (1.0, 2.0), then walks 0.8 m away from it
+    poses = [START, Pose2D(1.0, 1.8, 0.0), Pose2D(1.0, 1.2, 0.0), Pose2D(1.0, 1.2, 0.0)]
+    h = _run([Action.MOVE_FORWARD, Action.MOVE_FORWARD, Action.MOVE_FORWARD], poses=poses)
+    assert [v["euclidean_distance_to_goal"] for v in h] == pytest.approx([1.0, 0.2, 0.8, 0.8])
+    assert [v["min_euclidean_distance_to_goal"] for v in h] == pytest.approx([1.0, 0.2, 0.2, 0.2])
+    assert MinDistanceToGoal(DistanceToGoal(True)).name == "min_distance_to_goal"
+    with pytest.raises(RuntimeError, match="before reset"):
+        MinDistanceToGoal(DistanceToGoal(False)).update(ScriptedSim(poses), Action.STOP)
