@@ -67,7 +67,8 @@ def test_play_real_agent_changes_the_map_panels(real_page: Page, real_viewer: Rn
     real_viewer.set_speed(30.0)
     page.get_by_role("tab", name="Episode").click()
     page.get_by_role("button", name="Play", exact=True).click()
-    assert poll(lambda: real_viewer.state.step >= STEPS, timeout_s=30.0), real_viewer.state.step
+    # generous: a functional check, not a speed one (37 of 40 steps in 30 s on a loaded 2-core host once)
+    assert poll(lambda: real_viewer.state.step >= STEPS, timeout_s=120.0), real_viewer.state.step
     page.get_by_role("button", name="Pause", exact=True).click()
     assert poll(lambda: not real_viewer.state.playing)
     rec = real_viewer.state.live
