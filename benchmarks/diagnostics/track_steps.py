@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rnr_viz.benchmarks.tracking import load_part
 from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 
 
@@ -26,7 +27,7 @@ def main() -> None:
     corr_t, corr_y, odo_t, odo_y, odo_y_signed = [], [], [], [], []
     files = sorted((parts / key).glob("traj_*.npz"))
     for f in files:
-        d = np.load(f)
+        d = load_part(parts, key, int(f.stem[5:]))  # the benchmark's own reader, as track_paired.py uses
         est, raw, gt = (relative_motions(d[k]) for k in ("est", "raw", "gt"))
         corr_t.append(np.linalg.norm(est[:, :2] - raw[:, :2], axis=1))
         corr_y.append(np.abs([wrap_angle(a) for a in est[:, 2] - raw[:, 2]]))
