@@ -133,23 +133,24 @@ def select_ids(episodes: list[Episode], ids_file: Path | None) -> list[Episode]:
 
 
 def resolve_scene(scene_id: str) -> Path:
-    """The scene file of an episode: as given, else relative to the repository root; a missing split scene
-    ``<root>/<split>/apt_<seed>.glb`` is regenerated through ``scene.splits.scene_path``.
+    """The scene file of an episode: a split scene ``<root>/<split>/apt_<seed>.glb`` through
+    ``scene.splits.scene_path`` (generated when missing, regenerated when made by another generator version); any
+    other file as given, else relative to the repository root.
 
     Raises:
         FileNotFoundError: the file does not exist and is not a split scene.
     """
     path = Path(scene_id)
-    for cand in (path, REPO_ROOT / path):
-        if cand.exists():
-            return cand
     m = re.fullmatch(r"apt_(\d+)\.glb", path.name)
     if m is not None:
         from rnr_viz.scene.splits import SPLITS, scene_path
 
-        if path.parent.name in SPLITS:
+        if path.parent.name in SPLITS and int(m.group(1)) in SPLITS[path.parent.name]:
             root = path.parent.parent if path.is_absolute() else REPO_ROOT / path.parent.parent
-            return scene_path(path.parent.name, int(m.group(1)), root)
+            return scene_path(path.parent.name, int(m.group(1)), root)  # regenerated when missing or stale
+    for cand in (path, REPO_ROOT / path):
+        if cand.exists():
+            return cand
     raise FileNotFoundError(f"scene {scene_id!r} not found (looked in the working directory and {REPO_ROOT})")
 
 

@@ -251,6 +251,25 @@ def _read_scene(path: Path) -> trimesh.Scene:
     return scene
 
 
+def read_scene_extras(path: str | Path) -> dict[str, Any] | None:
+    """The ``rnr_viz`` extras block of a ``.glb`` written by :func:`save_scene_glb`, read from the file's JSON chunk
+    alone (no geometry or textures decoded); None for any other or unreadable file."""
+    import struct
+
+    try:
+        with open(path, "rb") as f:
+            magic, _, _ = struct.unpack("<4sII", f.read(12))
+            length, kind = struct.unpack("<I4s", f.read(8))
+            if magic != b"glTF" or kind != b"JSON":
+                return None
+            doc = json.loads(f.read(length))
+        scene = doc["scenes"][doc.get("scene", 0)]
+        extras = scene.get("extras", {}).get("rnr_viz")
+    except (OSError, struct.error, ValueError, KeyError, IndexError, TypeError, AttributeError):
+        return None
+    return extras if isinstance(extras, dict) else None
+
+
 def load_scene(path: str | Path, up_axis: Literal["y", "z"] = "y", texture_size: int = 256) -> SceneMesh:
     """Read a ``.glb/.gltf/.obj/.ply`` mesh into a :class:`SceneMesh` in our Y-up world frame.
 

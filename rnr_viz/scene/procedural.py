@@ -18,6 +18,13 @@ from rnr_viz.scene.pictures_walls import build_doors, build_walls, place_picture
 from rnr_viz.scene.textures import TextureBank
 from rnr_viz.scene.types import SceneMesh
 
+GENERATOR_VERSION: int = 1
+"""Version of the generated geometry. Bump it with any change that moves a wall, door or piece of furniture of some
+seed: ``scene.splits.scene_path`` regenerates every cached scene of another version, and
+``tests/scene/test_procedural.py`` pins a fingerprint of one seed so that such a change cannot go unnoticed. (Episode
+files and training trajectories made from the old scenes must then be regenerated too: check an episode file with
+``python -m rnr_viz.tasks.check_episodes``.)"""
+
 
 @dataclass(frozen=True)
 class ApartmentConfig:
@@ -139,7 +146,8 @@ def generate_apartment(seed: int, cfg: ApartmentConfig = ApartmentConfig(), bank
             repairs += 1
         log.append({"attempt": attempt, "seed": s, "ok": report["ok"], "reason": report["reason"], "repairs": repairs})
         if report["ok"]:
-            meta.update(seed=seed, effective_seed=s, attempts=log, config=_jsonable(asdict(cfg)))
+            meta.update(seed=seed, generator_version=GENERATOR_VERSION, effective_seed=s, attempts=log,
+                        config=_jsonable(asdict(cfg)))
             meta["stats"].update(report["stats"], generation_time_s=round(time.perf_counter() - t0, 4))
             mesh.metadata = meta
             mesh.name = f"apt_{seed}"

@@ -5,7 +5,9 @@ CLI: ``python -m rnr_viz.scene.splits --split train|val|test|all --out cache/sce
 """
 
 import argparse
+import os
 import statistics
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -40,7 +42,7 @@ def _generate(seed: int, path: Path, bank=None) -> dict:
     t0 = time.perf_counter()
     mesh = generate_apartment(seed, bank=bank)
     gen = time.perf_counter() - t0
-    tmp = path.with_name(path.stem + ".tmp.glb")
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.glb")  # per process: workers may regenerate one scene at once
     save_scene_glb(mesh, tmp)
     tmp.replace(path)
     st = mesh.metadata["stats"]
@@ -66,10 +68,36 @@ def scene_path(split: str, index_or_seed: int, root: str | Path = DEFAULT_ROOT) 
     """
     seed = _seed_of(split, index_or_seed)
     path = Path(root) / split / f"apt_{seed}.glb"
-    if not path.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        _generate(seed, path)
+    if path.exists():
+        stale = stale_reason(path, seed)
+        if stale is None:
+            return path
+        print(f"{path}: {stale}; regenerating it", file=sys.stderr, flush=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _generate(seed, path)
     return path
+
+
+def stale_reason(path: Path, seed: int) -> str | None:
+    """Why the cached scene ``path`` is not what ``generate_apartment(seed)`` makes now (None: it is current).
+
+    A cache keyed by file name alone served scenes of an earlier generator long after the generator changed (two of
+    the test split's episode files' scenes were such leftovers), so the file's own record is checked: its seed and
+    :data:`~rnr_viz.scene.procedural.GENERATOR_VERSION`.
+    """
+    from rnr_viz.scene.mesh_io import read_scene_extras
+    from rnr_viz.scene.procedural import GENERATOR_VERSION
+
+    extras = read_scene_extras(path)
+    if extras is None:
+        return "not a scene file written by rnr_viz"
+    meta = extras.get("metadata") or {}
+    if meta.get("seed") != seed:
+        return f"made from seed {meta.get('seed')}, not {seed}"
+    version = meta.get("generator_version")
+    if version != GENERATOR_VERSION:
+        return f"made by generator version {version} (current: {GENERATOR_VERSION})"
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,10 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     for split in (list(SPLITS) if a.split == "all" else [a.split]):
         for seed in split_seeds(split)[: a.limit]:
             path = Path(a.out) / split / f"apt_{seed}.glb"
-            if not path.exists():
+            if not path.exists() or stale_reason(path, seed) is not None:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 jobs.append((seed, path))
-    print(f"{len(jobs)} scenes to generate into {a.out} (existing files are kept)")
+    print(f"{len(jobs)} scenes to generate into {a.out} (current files are kept, stale ones regenerated)")
     rows = []
     chunks = [jobs[i:i + CHUNK] for i in range(0, len(jobs), CHUNK)]
     with ProcessPoolExecutor(max(1, a.workers)) as pool, tqdm(total=len(jobs), unit="scene") as bar:

@@ -12,6 +12,7 @@ CLI: ``python -m rnr_viz.training.data --split train --trajectories 8 --steps 60
 import argparse
 import json
 import math
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
@@ -135,15 +136,20 @@ def load_trajectories(folder: Path, mmap: bool = True) -> Trajectories:
 
 def _job(args: tuple[str, int, str, TrajectoryConfig]) -> dict:
     split, seed, root, cfg = args
+    from rnr_viz.scene.procedural import GENERATOR_VERSION
     from rnr_viz.scene.splits import scene_path
 
     folder = Path(root) / split / f"apt_{seed}"
     if (folder / "meta.json").exists():
-        return json.loads((folder / "meta.json").read_text())
+        meta = json.loads((folder / "meta.json").read_text())
+        if meta.get("generator_version") == GENERATOR_VERSION:
+            return meta
+        print(f"{folder}: recorded in a scene of generator version {meta.get('generator_version')} "
+              f"(current: {GENERATOR_VERSION}); recording it again", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     traj = record_scene(scene_path(split, seed), seed, cfg)
-    meta = {"split": split, "seed": seed, "config": asdict(cfg), "frames": int(traj.pose.shape[0] * traj.pose.shape[1]),
-            "seconds": time.perf_counter() - t0}
+    meta = {"split": split, "seed": seed, "generator_version": GENERATOR_VERSION, "config": asdict(cfg),
+            "frames": int(traj.pose.shape[0] * traj.pose.shape[1]), "seconds": time.perf_counter() - t0}
     save_trajectories(traj, folder, meta)
     return meta
 

@@ -5,7 +5,9 @@ import pytest
 
 from rnr_viz.scene import layout as lay
 from rnr_viz.scene.navigability import build_nav_grid
-from rnr_viz.scene.procedural import ApartmentConfig, generate_apartment
+from rnr_viz.scene import procedural, splits
+from rnr_viz.scene.mesh_io import read_scene_extras, save_scene_glb
+from rnr_viz.scene.procedural import GENERATOR_VERSION, ApartmentConfig, generate_apartment
 from rnr_viz.scene.splits import SPLITS, _seed_of
 from rnr_viz.scene.textures import PHOTOS, TextureBank
 
@@ -120,3 +122,51 @@ def test_splits_disjoint():
     assert len(SPLITS["train"]) >= 60 and len(SPLITS["val"]) >= 10 and len(SPLITS["test"]) >= 10
     assert not (sets[0] & sets[1] or sets[0] & sets[2] or sets[1] & sets[2])
     assert _seed_of("val", 0) == 2000 and _seed_of("val", 2003) == 2003
+
+
+def test_generator_fingerprint(scenes):
+    """Seed 5 as generator version 1 builds it. If this fails after a change to the generator, the cached scenes,
+    episode files and training trajectories of the old geometry no longer match: bump ``GENERATOR_VERSION`` (caches
+    are then regenerated), regenerate the episode files, and update these numbers."""
+    m = scenes[5]
+    assert m.metadata["generator_version"] == GENERATOR_VERSION == 1
+    fingerprint = (m.num_faces, int(build_nav_grid(m).navigable.sum()), m.metadata["stats"]["num_furniture"],
+                   tuple(np.round(m.vertices.max(0), 2)))
+    assert fingerprint == (8156, 43525, 38, (15.29, 2.72, 10.7))
+
+
+def _fake_generate(calls: list):
+    """Stand-in for ``splits._generate``: a small scene tagged like a generated one (no apartment built)."""
+    from rnr_viz.scene.boxroom import make_box_room
+
+    def gen(seed, path, bank=None):
+        calls.append(seed)
+        mesh = make_box_room()
+        mesh.metadata = {"seed": seed, "generator_version": procedural.GENERATOR_VERSION}
+        save_scene_glb(mesh, path)
+        return {}
+
+    return gen
+
+
+def test_scene_path_regenerates_stale_files(tmp_path, monkeypatch):
+    calls: list[int] = []
+    monkeypatch.setattr(splits, "_generate", _fake_generate(calls))
+    path = splits.scene_path("test", 3000, tmp_path)
+    assert calls == [3000] and path == tmp_path / "test" / "apt_3000.glb"
+    assert read_scene_extras(path)["metadata"]["generator_version"] == GENERATOR_VERSION
+    assert splits.stale_reason(path, 3000) is None
+    splits.scene_path("test", 3000, tmp_path)
+    assert calls == [3000]  # current: reused
+
+    monkeypatch.setattr(procedural, "GENERATOR_VERSION", GENERATOR_VERSION + 1)
+    assert "generator version 1 (current: 2)" in splits.stale_reason(path, 3000)
+    splits.scene_path("test", 3000, tmp_path)
+    assert calls == [3000, 3000] and splits.stale_reason(path, 3000) is None
+
+    assert "seed" in splits.stale_reason(path, 3001)
+    path.write_bytes(b"not a glb")  # e.g. an interrupted copy
+    assert read_scene_extras(path) is None
+    assert "not a scene file" in splits.stale_reason(path, 3000)
+    splits.scene_path("test", 3000, tmp_path)
+    assert calls == [3000, 3000, 3000]
