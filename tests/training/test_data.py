@@ -57,3 +57,27 @@ def test_missing_cache_is_a_clear_error(tmp_path):
         load_trajectories(tmp_path / "nope")
     with pytest.raises(ValueError, match="at least one"):
         TrajectoryBatchSource([])
+
+
+def test_cache_job_rerecords_trajectories_of_another_generator_version(cached, tmp_path, monkeypatch):
+    """``_job`` reuses a scene's cached trajectories only when they were recorded in the current scene generator's
+    geometry (a cache made from an older scene would train on a house the benchmarks no longer see)."""
+    import json
+
+    from rnr_viz.scene import splits
+    from rnr_viz.scene.procedural import GENERATOR_VERSION
+    from rnr_viz.training import data
+
+    folder, traj = cached
+    recorded: list[int] = []
+    monkeypatch.setattr(splits, "scene_path", lambda split, seed, root=None: folder.parent / "box.glb")
+    monkeypatch.setattr(data, "record_scene", lambda path, seed, cfg: recorded.append(seed) or traj)
+    cfg = TrajectoryConfig(trajectories=2, steps=30, image_hw=(32, 32))
+    target = tmp_path / "test" / "apt_3000"
+    save_trajectories(traj, target, {"split": "test", "seed": 3000})  # no generator_version: an old cache
+
+    meta = data._job(("test", 3000, str(tmp_path), cfg))
+    assert recorded == [3000] and meta["generator_version"] == GENERATOR_VERSION
+    assert json.loads((target / "meta.json").read_text())["generator_version"] == GENERATOR_VERSION
+    data._job(("test", 3000, str(tmp_path), cfg))
+    assert recorded == [3000]  # current: reused
