@@ -68,6 +68,9 @@ class EvalConfig:
     """RNR-Map autoencoder checkpoint for the rnr / frontier agents (default rnr_viz/weights/autoencoder.pt)."""
     localizer_weights: Path | None = None
     """nav F_loc checkpoint (default rnr_viz/weights/localizer_nav.pt; missing = latent score off, logged)."""
+    look_weights: Path | None = None
+    """F_loc checkpoint for the latent look's peak and heading (``--nav.latent-look``), e.g.
+    rnr_viz/weights/localizer_loc.pt; default: the latent score's (nav) F_loc."""
     stopper_weights: Path | None = None
     """F_stop checkpoint (default rnr_viz/weights/stopper.pt; missing = last mile tried every step, logged)."""
     nav: NavAgentConfig = field(default_factory=NavAgentConfig)
@@ -88,7 +91,7 @@ def _nav_agent(variant: str) -> Callable[[object, EvalConfig], Agent]:
         from rnr_viz.navigation.nav_factory import make_nav_agent
 
         return make_nav_agent(variant, cfg.weights, cfg.localizer_weights, cfg.stopper_weights, cfg.noise, cfg.seed,
-                              cfg=cfg.nav)
+                              cfg=cfg.nav, look_weights=cfg.look_weights)
 
     return make
 

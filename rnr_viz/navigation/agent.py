@@ -25,7 +25,8 @@ from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gray_image
-from rnr_viz.navigation.exploration import ExplorationConfig, exploration_scores, latent_scores, select_node
+from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
+                                           select_node)
 from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
 from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
                                          goal_in_map, goal_yaw_in_map)
@@ -62,6 +63,11 @@ class NavAgentConfig:
     """Re-run fast marching to the target every this many steps (the path is re-extracted every step)."""
     target_timeout: int = 80
     """Give up an exploration target after this many steps."""
+    retarget_margin: float = 0.0
+    """Our addition (hysteresis): when the graph is re-scored before the current exploration target is reached, the
+    target is kept while a candidate node within ``exploration.reach_radius`` of it scores at least the best
+    node's total minus this (0 = always take the best). Re-scoring every ``explore_every`` steps otherwise swaps
+    between nodes whose scores cross as the agent sees their surroundings (traced: 16-18-turn reversals)."""
     stop_threshold: float | None = None
     """F_stop probability that opens the last mile; None = the checkpoint's calibrated gate
     (``StopperProb.threshold``: the probability that keeps 95 % of the validation positives; 0.5 without one)."""
@@ -183,13 +189,17 @@ class RNRNavAgent:
         latent_score_fn: the nav F_loc heatmap callable; None = latent score off.
         tracker: F_track; None = odometry only.
         stop_prob_fn: F_stop callable; None = the last mile is tried every step (matching alone gates it).
+        look_score_fn: the F_loc whose heatmap peak and heading the latent look uses (``latent_look``), e.g. the
+            ``loc`` variant (trained on queries inside the map); None = ``latent_score_fn``.
     """
 
     def __init__(self, model: RNRMap, cfg: NavAgentConfig = NavAgentConfig(), latent_score_fn: LatentScoreFn | None = None,
-                 tracker: PoseTracker | None = None, stop_prob_fn: StopProbFn | None = None) -> None:
+                 tracker: PoseTracker | None = None, stop_prob_fn: StopProbFn | None = None,
+                 look_score_fn: LatentScoreFn | None = None) -> None:
         self.model = model.eval()
         self.cfg = cfg
         self.latent_score_fn = latent_score_fn
+        self.look_score_fn = look_score_fn
         self.tracker = tracker
         self.stop_prob_fn = stop_prob_fn
         self.view = AgentView()
@@ -548,6 +558,7 @@ class RNRNavAgent:
             self.target = None
         if self.target is not None and self.t - self.last_explore < c.explore_every:
             return
+        keep = self.target if (self.target is not None and c.retarget_margin > 0 and self.look is None) else None
         t0 = time.perf_counter()
         r0, r1, c0, c1 = self._window([self.pose.xz])
         self.view.occupancy = self.occ.state()
@@ -560,7 +571,11 @@ class RNRNavAgent:
         if c.explorer == "frontier":
             target_rc = select_frontier(state, dist, c.frontier, s)
         else:
-            target_rc = self._graph_target(state, blocked, dist, (r0, c0), tm)
+            target_rc = self._graph_target(state, blocked, dist, (r0, c0), tm, keep)
+            if target_rc is not None and keep is not None and target_rc is keep:
+                self.last_explore = self.t  # the current target stays: no new plan, its timeout keeps running
+                tm["explore"] = (time.perf_counter() - t0) * 1e3
+                return
         if target_rc is None:
             target_rc = select_frontier(state, dist, c.frontier, s)  # graph has no candidate: nearest frontier
         self.target = None if target_rc is None else self.occ.cell_to_xz(np.asarray(target_rc) + (r0, c0))
@@ -569,7 +584,9 @@ class RNRNavAgent:
         tm["explore"] = (time.perf_counter() - t0) * 1e3
 
     def _graph_target(self, state: np.ndarray, blocked: np.ndarray, dist: np.ndarray, offset: tuple[int, int],
-                      tm: dict) -> np.ndarray | None:
+                      tm: dict, keep: np.ndarray | None = None) -> np.ndarray | None:
+        """The chosen node's cell in the planning window (None: no candidate), or ``keep`` itself (the current
+        target, map x-z) when a candidate near it scores within ``retarget_margin`` of the best."""
         c = self.cfg
         s = c.occupancy.cell_size
         t0 = time.perf_counter()
@@ -586,9 +603,13 @@ class RNRNavAgent:
             t1 = time.perf_counter()
             heat = self.latent_score_fn(self.map_state, self.query)
             lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
-            if c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers:  # its only users (off by default)
-                self._record_peak(heat)
+            if (c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers) and self.look_score_fn is None:
+                self._record_peak(heat, self.latent_score_fn)  # its only users (off by default)
             tm["localization"] = (time.perf_counter() - t1) * 1e3
+        if self.look_score_fn is not None and (c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers):
+            t1 = time.perf_counter()
+            self._record_peak(self.look_score_fn(self.map_state, self.query), self.look_score_fn)
+            tm["look_localization"] = (time.perf_counter() - t1) * 1e3
         cand = d >= c.exploration.reach_radius
         for v in self.visited:
             cand &= np.linalg.norm(nodes_xz - v[None], axis=1) >= c.exploration.reach_radius
@@ -596,11 +617,15 @@ class RNRNavAgent:
         self.view.nodes_xz, self.view.edges, self.view.heatmap = nodes_xz, g.edges(), heat
         self.view.scores = {"exploration": sc.exploration, "inv_distance": sc.inv_distance, "latent": sc.latent,
                             "total": sc.total}
-        return None if sc.chosen < 0 else g.nodes[sc.chosen]
+        if sc.chosen < 0:
+            return None
+        if keep is not None and keeps_target(sc, nodes_xz, keep, c.exploration.reach_radius, c.retarget_margin):
+            return keep
+        return g.nodes[sc.chosen]
 
-    def _record_peak(self, heat: np.ndarray) -> None:
+    def _record_peak(self, heat: np.ndarray, score_fn: LatentScoreFn | None) -> None:
         """Store the heatmap's smoothed peak, its mass within 1 m and F_loc's heading (for ``latent_look``)."""
-        yaw = getattr(self.latent_score_fn, "last_yaw", None)
+        yaw = getattr(score_fn, "last_yaw", None)
         if yaw is None:
             self.latent_peak = None
             return

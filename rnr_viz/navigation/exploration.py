@@ -140,3 +140,14 @@ def select_node(exploration: Float[np.ndarray, "K"], distance: Float[np.ndarray,
     chosen = int(np.argmax(np.where(cand, total, -np.inf))) if cand.any() else -1
     return NodeScores(exploration, inv, latent, total, cand, chosen)
 
+
+
+def keeps_target(scores: NodeScores, nodes_xz: Float[np.ndarray, "K 2"], target_xz: Float[np.ndarray, "2"],
+                 radius: float, margin: float) -> bool:
+    """Hysteresis of the target choice: True when a candidate node within ``radius`` (metres) of the current target
+    ``target_xz`` scores at least the best candidate's total minus ``margin`` (so the target is kept); False when
+    there is no candidate, no candidate near the target, or ``margin`` <= 0."""
+    if margin <= 0 or scores.chosen < 0 or len(nodes_xz) == 0:
+        return False
+    near = scores.candidate & (np.linalg.norm(np.asarray(nodes_xz) - np.asarray(target_xz)[None], axis=1) < radius)
+    return bool(near.any() and scores.total[near].max() >= scores.total[scores.chosen] - margin)

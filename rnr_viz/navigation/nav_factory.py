@@ -47,8 +47,9 @@ def _tracker(ae_path: str):
 
 def make_nav_agent(variant: str, weights: Path | None = None, localizer_weights: Path | None = None,
                    stopper_weights: Path | None = None, noise: bool = False, seed: int = 0,
-                   cfg: NavAgentConfig | None = None) -> RNRNavAgent:
-    """One of :data:`VARIANTS`.
+                   cfg: NavAgentConfig | None = None, look_weights: Path | None = None) -> RNRNavAgent:
+    """One of :data:`VARIANTS`; ``look_weights``: an F_loc checkpoint for the latent look's peak and heading
+    (``NavAgentConfig.latent_look``; default: the latent score's F_loc).
 
     Raises:
         ValueError: unknown variant.
@@ -70,4 +71,9 @@ def make_nav_agent(variant: str, weights: Path | None = None, localizer_weights:
     if mode == "latent" and latent is None:
         raise FileNotFoundError("rnr_latent_only needs the nav F_loc weights (--localizer-weights)")
     cfg = replace(cfg, exploration=replace(cfg.exploration, mode=mode))
-    return RNRNavAgent(model, cfg, latent_score_fn=latent, tracker=tracker, stop_prob_fn=stop)
+    look = None
+    if look_weights is not None:
+        look = _localizer(str(look_weights), fp)
+        if look is None:
+            raise FileNotFoundError(f"look F_loc weights not found: {look_weights}")
+    return RNRNavAgent(model, cfg, latent_score_fn=latent, tracker=tracker, stop_prob_fn=stop, look_score_fn=look)

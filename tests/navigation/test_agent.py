@@ -318,6 +318,32 @@ def test_latent_look_walks_to_the_peak_and_looks_along_its_heading(setup):
                                                               max_steps=60))
 
 
+class _Flat:
+    """A latent score with no peak (uniform over the map) and no heading."""
+
+    last_yaw = None
+
+    def __call__(self, state, query) -> np.ndarray:
+        return np.full(tuple(state.counts.shape), 1.0 / state.counts.numel())
+
+
+def test_latent_look_takes_its_peak_from_the_look_localizer(setup):
+    """``look_score_fn`` (e.g. the loc F_loc) supplies the look's peak and heading; the latent score keeps scoring."""
+    sim, ep, model = setup
+    look = _PeakAtGoal(ep)
+    cfg = NavAgentConfig(spin_steps=2, match_every=0, look_scan=(0,), latent_look=True)
+    agent = _with_matcher(RNRNavAgent(model, cfg, latent_score_fn=_Flat(), stop_prob_fn=lambda m_, p, q: 0.0,
+                                      look_score_fn=look), _CountingMatcher())
+    for _ in step_episode(sim, agent, ep, default_measures(max_steps=40), max_steps=40):
+        if agent.look is not None:
+            break
+    assert agent.look is not None and np.linalg.norm(agent.look.xz - look.goal_m.xz) < 0.2
+    assert agent.look.yaw == pytest.approx(look.last_yaw)
+    flat_only = RNRNavAgent(model, cfg, latent_score_fn=_Flat(), stop_prob_fn=lambda m_, p, q: 0.0)
+    for _ in step_episode(sim, flat_only, ep, default_measures(max_steps=40), max_steps=40):
+        assert flat_only.look is None  # a flat heatmap without a heading gives no look
+
+
 def wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, latent_scores, select_node)
+from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
+                                           select_node)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, UNSEEN
 
 
@@ -49,3 +50,19 @@ def test_select_modes():
     assert select_node(expl, dist, lat, np.zeros(3, bool), ExplorationConfig()).chosen == -1
     with pytest.raises(ValueError):
         select_node(expl, dist, lat, cand, ExplorationConfig(mode="nope"))  # type: ignore[arg-type]
+
+
+def test_keeps_target_hysteresis():
+    nodes = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
+    expl = np.array([0.5, 0.6, 0.1])
+    dist = np.array([2.0, 2.0, np.inf])  # node 2 unreachable: never a candidate
+    sc = select_node(expl, dist, np.zeros(3), np.ones(3, bool), ExplorationConfig(mode="exploration"))
+    assert sc.chosen == 1
+    gap = sc.total[1] - sc.total[0]
+    assert gap == pytest.approx(0.1 * ExplorationConfig().w_explore)
+    # the current target sits 0.2 m from node 0, which is within the margin of the best: kept
+    assert keeps_target(sc, nodes, np.array([0.2, 0.0]), radius=0.5, margin=gap + 1e-9)
+    assert not keeps_target(sc, nodes, np.array([0.2, 0.0]), radius=0.5, margin=gap - 1e-6)
+    assert not keeps_target(sc, nodes, np.array([0.2, 0.0]), radius=0.5, margin=0.0)  # off
+    assert not keeps_target(sc, nodes, np.array([1.5, 0.0]), radius=0.5, margin=10.0)  # no node near the target
+    assert not keeps_target(sc, nodes, np.array([0.0, 2.9]), radius=0.5, margin=10.0)  # near one, not a candidate
