@@ -324,6 +324,8 @@ def main(cfg: EvalConfig) -> dict:
     from rnr_viz.benchmarks.common import save_results
 
     agent_spec(cfg.agent)
+    if cfg.look_weights is not None and not Path(cfg.look_weights).is_file():
+        raise FileNotFoundError(f"--look-weights: no F_loc checkpoint at {cfg.look_weights}")
     episodes = select_ids(first_per_split(load_episodes(cfg.episodes)[: cfg.limit], cfg.per_split), cfg.ids_file)
     if not episodes:
         raise ValueError(f"{cfg.episodes}: no episodes to evaluate")

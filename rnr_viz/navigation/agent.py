@@ -572,7 +572,7 @@ class RNRNavAgent:
             target_rc = select_frontier(state, dist, c.frontier, s)
         else:
             target_rc = self._graph_target(state, blocked, dist, (r0, c0), tm, keep)
-            if target_rc is not None and keep is not None and target_rc is keep:
+            if keep is not None and target_rc is keep:
                 self.last_explore = self.t  # the current target stays: no new plan, its timeout keeps running
                 tm["explore"] = (time.perf_counter() - t0) * 1e3
                 return
@@ -603,13 +603,14 @@ class RNRNavAgent:
             t1 = time.perf_counter()
             heat = self.latent_score_fn(self.map_state, self.query)
             lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
-            if (c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers) and self.look_score_fn is None:
-                self._record_peak(heat, self.latent_score_fn)  # its only users (off by default)
             tm["localization"] = (time.perf_counter() - t1) * 1e3
-        if self.look_score_fn is not None and (c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers):
-            t1 = time.perf_counter()
-            self._record_peak(self.look_score_fn(self.map_state, self.query), self.look_score_fn)
-            tm["look_localization"] = (time.perf_counter() - t1) * 1e3
+        if c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers:  # the peak's only users (off by default)
+            if self.look_score_fn is not None:
+                t1 = time.perf_counter()
+                self._record_peak(self.look_score_fn(self.map_state, self.query), self.look_score_fn)
+                tm["look_localization"] = (time.perf_counter() - t1) * 1e3
+            elif heat is not None:
+                self._record_peak(heat, self.latent_score_fn)
         cand = d >= c.exploration.reach_radius
         for v in self.visited:
             cand &= np.linalg.norm(nodes_xz - v[None], axis=1) >= c.exploration.reach_radius

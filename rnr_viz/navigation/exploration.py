@@ -141,7 +141,6 @@ def select_node(exploration: Float[np.ndarray, "K"], distance: Float[np.ndarray,
     return NodeScores(exploration, inv, latent, total, cand, chosen)
 
 
-
 def keeps_target(scores: NodeScores, nodes_xz: Float[np.ndarray, "K 2"], target_xz: Float[np.ndarray, "2"],
                  radius: float, margin: float) -> bool:
     """Hysteresis of the target choice: True when a candidate node within ``radius`` (metres) of the current target

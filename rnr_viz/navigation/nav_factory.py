@@ -73,7 +73,7 @@ def make_nav_agent(variant: str, weights: Path | None = None, localizer_weights:
     cfg = replace(cfg, exploration=replace(cfg.exploration, mode=mode))
     look = None
     if look_weights is not None:
-        look = _localizer(str(look_weights), fp)
-        if look is None:
+        if not Path(look_weights).is_file():
             raise FileNotFoundError(f"look F_loc weights not found: {look_weights}")
+        look = _localizer(str(look_weights), fp)
     return RNRNavAgent(model, cfg, latent_score_fn=latent, tracker=tracker, stop_prob_fn=stop, look_score_fn=look)

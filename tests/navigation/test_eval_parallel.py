@@ -100,3 +100,11 @@ def test_a_failing_episode_is_reported_and_the_others_run(tmp_path):
 def test_serial_executor_turns_a_missing_scene_into_an_episode_error():
     (res,) = list(SerialExecutor().run([_ep(0)], EvalConfig(agent="random")))
     assert isinstance(res, EpisodeError) and res.episode_id == "e0" and "none.glb" in res.error
+
+
+def test_missing_look_weights_fail_before_any_episode(tmp_path):
+    from rnr_viz.eval import main
+
+    with pytest.raises(FileNotFoundError, match="--look-weights"):
+        main(EvalConfig(agent="rnr", look_weights=tmp_path / "nope.pt", out=tmp_path / "r.json"))
+    assert not (tmp_path / "r.episodes.jsonl").exists()
