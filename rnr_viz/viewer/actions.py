@@ -260,8 +260,9 @@ def export_recording(self: "RnrVizApp", client: viser.ClientHandle | None) -> Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(data)
     if client is not None:
-        client.send_file_download(name, data)
-    self.notify(client, "Episode exported", f"{len(data) / 1e6:.1f} MB, also saved as {path}", color="green")
+        client.send_file_download(name, data, save_immediately=True)  # straight to the browser's downloads
+    size = f"{len(data) / 1e6:.1f} MB" if len(data) >= 100_000 else f"{len(data) / 1e3:.0f} kB"
+    self.notify(client, "Episode exported", f"{name} ({size}), also saved as {path}", color="green")
     return path
 
 

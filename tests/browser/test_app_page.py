@@ -13,7 +13,12 @@ from rnr_viz.viewer.camera import viser_to_T_world_cam
 from rnr_viz.viewer.controller import RnrVizApp
 from rnr_viz.viewer.query_image import encode_png
 
-from pagetools import ARTIFACTS, START_POSE, VIEWPORT, choose, poll, show_notifications, step_field, wait_connected
+from rnr_viz.viewer import scene_nodes
+
+from pagetools import (
+    ARTIFACTS, JS_NODE_HIDDEN, JS_NODE_VISIBLE, START_POSE, VIEWPORT, choose, gui_input, poll, show_notifications, step_field,
+    wait_connected,
+)
 
 pytestmark = pytest.mark.browser
 
@@ -125,3 +130,55 @@ def test_two_browsers_and_one_leaving_mid_episode(browser: Browser, page: Page, 
     assert poll(lambda: viewer.state.step > n or viewer.state.session.done, timeout_s=15.0)
     viewer.pause()
     expect(step_field(page)).to_have_value(str(viewer.state.step), timeout=10_000)
+
+
+def test_episode_and_view_controls_through_the_page(page: Page, viewer: RnrVizApp, tmp_path) -> None:
+    """The remaining Episode / View / Inspect controls, clicked in the page: noise switches, episode number,
+    Restart, a path layer, and Export -> Load of the episode."""
+    # noise switches
+    gui_input(page, "Actuation noise").click()
+    assert poll(lambda: viewer.state.sim.noise == (True, False)), viewer.state.sim.noise
+    gui_input(page, "Odometry noise").click()
+    assert poll(lambda: viewer.state.sim.noise == (True, True)), viewer.state.sim.noise
+    gui_input(page, "Actuation noise").click()
+    gui_input(page, "Odometry noise").click()
+    assert poll(lambda: viewer.state.sim.noise == (False, False)), viewer.state.sim.noise
+    # episode number (random split in the box room: a seed offset) starts another episode
+    viewer.select_episode("random", 0)
+    start0 = viewer.state.session.episode.start
+    field = gui_input(page, "Episode")
+    field.fill("3")
+    field.press("Enter")
+    assert poll(lambda: viewer.state.episode_index == 3), viewer.state.episode_index
+    assert viewer.state.session.episode.start != start0
+    # Restart after two steps
+    viewer.select_agent("manual")
+    page.get_by_role("button", name="Forward").click()
+    page.get_by_role("button", name="Turn left").click()
+    expect(step_field(page)).to_have_value("2", timeout=10_000)
+    page.get_by_role("button", name="Restart", exact=True).click()
+    expect(step_field(page)).to_have_value("0", timeout=10_000)
+    page.get_by_role("button", name="Turn left").click()
+    expect(step_field(page)).to_have_value("1", timeout=10_000)
+    # a View layer hides its scene node
+    page.get_by_role("tab", name="View").click()
+    gui_input(page, "Ground-truth path").click()
+    page.wait_for_function(JS_NODE_HIDDEN, arg=scene_nodes.GT_PATH, timeout=10_000)
+    assert poll(lambda: not viewer.state.settings.show_gt_path)
+    gui_input(page, "Ground-truth path").click()
+    page.wait_for_function(JS_NODE_VISIBLE, arg=scene_nodes.GT_PATH, timeout=10_000)
+    # Export downloads the recording; loading that file replays it on the timeline
+    page.get_by_role("tab", name="Inspect").click()
+    with page.expect_download(timeout=20_000) as dl:
+        page.get_by_role("button", name="Export episode").click()
+    saved = tmp_path / dl.value.suggested_filename
+    dl.value.save_as(saved)
+    assert saved.suffix == ".npz" and saved.stat().st_size > 0
+    page.get_by_role("tab", name="Episode").click()
+    page.get_by_role("button", name="Forward").click()
+    expect(step_field(page)).to_have_value("2", timeout=10_000)
+    page.get_by_role("tab", name="Inspect").click()
+    page.locator("input[type=file][accept='*/*']").set_input_files(str(saved))
+    assert poll(lambda: viewer.state.session.done and len(viewer.state.session.recording.records) == 2,
+                timeout_s=15.0), len(viewer.state.session.recording.records)
+    assert viewer.state.view_index == 0

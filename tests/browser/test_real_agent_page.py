@@ -14,7 +14,9 @@ from rnr_viz.viewer.app import AppConfig, build_app
 from rnr_viz.viewer.controller import RnrVizApp
 from rnr_viz.viewer.panels.images import HEATMAP_LABEL, PCA_LABEL, PLAN_LABEL
 
-from pagetools import ARTIFACTS, HIDE_NOTIFICATIONS, VIEWPORT, poll, wait_connected
+from rnr_viz.viewer import scene_nodes
+
+from pagetools import ARTIFACTS, HIDE_NOTIFICATIONS, VIEWPORT, choose, gui_input, poll, wait_connected, wait_rendered
 
 pytestmark = pytest.mark.browser
 STEPS = 40
@@ -82,3 +84,37 @@ def test_play_real_agent_changes_the_map_panels(real_page: Page, real_viewer: Rn
     assert heat1.std() > 5.0, "the heatmap panel is blank"
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / "app_rnr_agent_play.png"))
+
+
+def test_ablation_switches_in_the_page_pick_the_variants(real_page: Page, real_viewer: RnrVizApp) -> None:
+    """Latent score / F_track checkboxes, clicked in the page, restart the episode with the named ablation."""
+    page = real_page
+    real_viewer.pause()
+    real_viewer.select_agent("rnr")
+    assert poll(lambda: real_viewer.state.session.agent_name == "rnr")
+    latent = gui_input(page, "Latent score")
+    expect(latent).to_be_enabled(timeout=10_000)
+    latent.click()
+    assert poll(lambda: real_viewer.state.session.agent_name == "rnr_no_latent", timeout_s=30.0)
+    assert real_viewer.state.step == 0
+    expect(latent).not_to_be_checked(timeout=10_000)
+    latent.click()
+    assert poll(lambda: real_viewer.state.session.agent_name == "rnr", timeout_s=30.0)
+    gui_input(page, "F_track").click()
+    assert poll(lambda: real_viewer.state.session.agent_name == "rnr_no_track", timeout_s=30.0)
+    gui_input(page, "F_track").click()
+    assert poll(lambda: real_viewer.state.session.agent_name == "rnr", timeout_s=30.0)
+
+
+def test_scene_picker_in_the_page_loads_another_scene(real_page: Page, real_viewer: RnrVizApp) -> None:
+    """Picking a shipped scene in the Scene dropdown loads it (new mesh drawn, the agent restarts there); picking the
+    first one again brings it back."""
+    page = real_page
+    real_viewer.pause()
+    name0 = real_viewer.state.scene.name
+    choose(page, "Scene", "shipped/apartment_b")
+    assert poll(lambda: real_viewer.state.scene.name != name0, timeout_s=60.0)
+    assert poll(lambda: real_viewer.state.session.recording is not None and real_viewer.state.step == 0)
+    wait_rendered(page, scene_nodes.MESH, timeout_ms=60_000)
+    choose(page, "Scene", "shipped/apartment_a")
+    assert poll(lambda: real_viewer.state.scene.name == name0, timeout_s=60.0)
