@@ -31,6 +31,13 @@ from rnr_viz.model.configs import DecoderConfig, MapConfig
 
 log = logging.getLogger("rnr_viz.model")
 
+EAGER_CHUNK: int = 1024
+"""Rays per marching chunk of :meth:`LatentRenderer.render_image` with the eager field (2048 and 3072 were not
+faster, interleaved on this CPU, 2 threads)."""
+COMPILED_CHUNK: int = 2048
+"""Rays per chunk with the compiled field: 188 ms against 208 ms at 1024 and 200 ms at 4096 (full 128x128 render,
+medians of 12 interleaved, 2 threads; ``runs``-level A/B recorded in MODEL_CARD.md)."""
+
 
 @dataclass
 class RenderOutput:
@@ -296,8 +303,8 @@ class LatentRenderer(nn.Module):
             tg = sub(t[:, g0 : g0 + G])
             o, d, tr = sub(origins), sub(dirs), sub(trans)
             pts = o.unsqueeze(1) + tg.unsqueeze(-1) * d.unsqueeze(1)  # (Na, G, 3)
-            col = torch.floor(pts[..., 0].detach() / pm.cell_size + 0.5).long() + pm.cells // 2
-            row = torch.floor(pts[..., 2].detach() / pm.cell_size + 0.5).long() + pm.cells // 2
+            col_row = torch.floor(pts[..., ::2].detach() / pm.cell_size + 0.5).long() + pm.cells // 2  # (Na, G, 2)
+            col, row = col_row[..., 0], col_row[..., 1]
             inb = (row >= 0) & (row < pm.cells) & (col >= 0) & (col < pm.cells)
             obs = inb & pm.observed[(row.clamp(0, pm.cells - 1) * pm.cells + col.clamp(0, pm.cells - 1))]
             ri, gi = obs.nonzero(as_tuple=True)
@@ -306,10 +313,10 @@ class LatentRenderer(nn.Module):
             sigma, feat = self.field(pm, pts[ri, gi], bf16)
             Na, Gc = tg.shape
             tau = tg.new_zeros(Na, Gc).index_put((ri, gi), sigma * sub(delta)[ri])
-            fd = tg.new_zeros(Na, Gc, self.acc_dim).index_put((ri, gi), feat)
             csum = torch.cumsum(tau, 1)
             w = tr.unsqueeze(1) * (torch.exp(tau - csum) - torch.exp(-csum))  # T_i * (1 - exp(-tau_i))
-            df = (w.unsqueeze(-1) * fd).sum(1)
+            # features of the evaluated samples only (no dense (Na, G, F) tensor: unevaluated samples weigh 0)
+            df = tg.new_zeros(Na, self.acc_dim).index_add(0, ri, feat * w[ri, gi].unsqueeze(1))
             dd = (w * tg).sum(1)
             tr_new = tr * torch.exp(-csum[:, -1])
             if alive is None:
@@ -359,11 +366,15 @@ class LatentRenderer(nn.Module):
         count: Float[torch.Tensor, "Hm Wm"],
         T_map_cam: Float[torch.Tensor, "4 4"],
         K: Intrinsics,
-        chunk: int = 1024,
+        chunk: int | None = None,
         bf16: bool = False,
     ) -> tuple[Float[torch.Tensor, "H W 3"], Float[torch.Tensor, "H W"], Float[torch.Tensor, "H W"]]:
         """Render a whole image: ``(rgb (H,W,3), z-depth (H,W), opacity (H,W))`` (wrap in no_grad for speed;
-        ``bf16``: the field MLP in bfloat16, for display)."""
+        ``bf16``: the field MLP in bfloat16, for display). ``chunk``: rays marched together (default
+        :data:`EAGER_CHUNK`, or :data:`COMPILED_CHUNK` once :meth:`compile_field` succeeded)."""
+        if chunk is None:
+            compiled = self._compiled_field is not None and not bf16 and not torch.is_grad_enabled()
+            chunk = COMPILED_CHUNK if compiled else EAGER_CHUNK
         pm = self.prepare(latent_map, count)
         o, d = camera_rays_map(T_map_cam, K)
         outs = [self.render_prepared(pm, o[i : i + chunk], d[i : i + chunk], bf16=bf16) for i in range(0, o.shape[0], chunk)]
