@@ -46,12 +46,12 @@ def make_cases(model: RNRMap, queries: int, data_root: str, seed: int, split: st
     return [build_case(model, tr, s, t, per, rng) for s, tr in scenes for t in range(tr.pose.shape[0])]
 
 
-def run_floc(loc: Localizer, model: RNRMap, case: TrajectoryCase, rgb: np.ndarray, depth: np.ndarray, qi: int
-             ) -> dict:
+def run_floc(loc: Localizer, model: RNRMap, case: TrajectoryCase, rgb: np.ndarray, depth: np.ndarray, qi: int,
+             bf16: bool = False) -> dict:
     """Localize one query image against the case's map; error vs the query frame's true pose."""
     r = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
     t0 = time.perf_counter()
-    res = localize(loc, model, case.latents, case.counts, r, torch.from_numpy(depth))
+    res = localize(loc, model, case.latents, case.counts, r, torch.from_numpy(depth), bf16=bf16)
     ms = (time.perf_counter() - t0) * 1e3
     true = case.poses[qi]
     return {"err": float(np.hypot(res.xz[0] - true[0], res.xz[1] - true[1])), "ms": ms,
@@ -150,6 +150,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--rc-queries", type=int, default=1000, help="queries also run by render-and-compare")
     ap.add_argument("--rc-res", type=int, default=32, help="render-and-compare resolution, pixels")
     ap.add_argument("--no-baselines", action="store_true")
+    ap.add_argument("--bf16", action="store_true",
+                    help="also run F_loc with the opt-in bfloat16 query encoder and U-Nets (same queries, same run)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
@@ -169,14 +171,27 @@ def main(argv: list[str] | None = None) -> dict:
     rows = [recall_rows(f"F_loc ({a.variant}, heading head)", err, np.array([r["yaw_err"] for r in recs]), ms),
             recall_rows(f"F_loc ({a.variant}, heading best rotation)", err,
                         np.array([r["yaw_err_corr"] for r in recs]), ms)]
+    same_cell = None
+    if a.bf16:
+        recs16 = [run_floc(loc, model, case, case.rgb[qi], case.depth[qi], int(qi), bf16=True)
+                  for case in cases for qi in case.q_idx]
+        err16 = np.array([r["err"] for r in recs16])
+        ms16 = float(np.median([r["ms"] for r in recs16]))
+        rows += [recall_rows(f"F_loc ({a.variant}, bf16, heading head)", err16,
+                             np.array([r["yaw_err"] for r in recs16]), ms16),
+                 recall_rows(f"F_loc ({a.variant}, bf16, heading best rotation)", err16,
+                             np.array([r["yaw_err_corr"] for r in recs16]), ms16)]
+        same_cell = float(np.mean([tuple(x["pred_rc"]) == tuple(y["pred_rc"]) for x, y in zip(recs, recs16)]))
     if not a.no_baselines:
         rows += _baselines(model, cases, a.rc_queries, a.rc_res)
     fig = example_figure(pick_examples(recs, case_of), Path(a.figure_dir) / f"localization_{a.variant}.png",
                          f"F_loc ({a.variant}): query | heatmap (grey = observed, red = truth, blue = found)")
     table = format_table(rows)
+    if same_cell is not None:
+        table += f"\nbf16 rows: the same argmax cell as float32 for {100 * same_cell:.1f} % of the queries"
     extra = {"query_cell_observed": float(np.mean([c.counts[int(round(r["true_rc"][0])), int(round(r["true_rc"][1]))]
                                                     > 0 for r, (c, _) in zip(recs, case_of)])),
-             "figure": str(fig)}
+             "figure": str(fig), "bf16_same_cell_as_float32": same_cell}
     save_results(f"localization_{a.variant}", {**vars(a), **weights}, {"rows": rows, **extra}, table,
                  a.results_dir)
     return {"rows": rows, **extra}

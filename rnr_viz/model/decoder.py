@@ -36,7 +36,7 @@ EAGER_CHUNK: int = 1024
 faster, interleaved on this CPU, 2 threads)."""
 COMPILED_CHUNK: int = 2048
 """Rays per chunk with the compiled field: 188 ms against 208 ms at 1024 and 200 ms at 4096 (full 128x128 render,
-medians of 12 interleaved, 2 threads; ``runs``-level A/B recorded in MODEL_CARD.md)."""
+medians of 12 interleaved, 2 threads; the A/B is in MODEL_CARD.md)."""
 
 
 @dataclass

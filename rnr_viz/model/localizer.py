@@ -205,26 +205,28 @@ class Localizer(nn.Module):
                                      nn.Conv2d(hh, hh, 3, padding=1), nn.GroupNorm(4, hh), nn.ReLU(inplace=True))
         self.e2_mlp = nn.Sequential(nn.Linear(hh + R, 64), nn.ReLU(inplace=True), nn.Linear(64, cfg.heading_bins))
 
-    def key_features(self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"]
-                     ) -> torch.Tensor:
+    def key_features(self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"],
+                     bf16: bool = False) -> torch.Tensor:
         """F_k(m) masked to observed cells, as the FFT spectrum the correlation needs (reusable across queries)."""
-        k = self.f_k(latents) * (counts > 0).unsqueeze(1).to(latents.dtype)
+        k = _unet(self.f_k, latents, bf16) * (counts > 0).unsqueeze(1).to(latents.dtype)
         return key_spectrum(k, self.cfg.query_cells)
 
-    def query_filters(self, q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"]
-                      ) -> tuple[Float[torch.Tensor, "B R C n n"], Float[torch.Tensor, "B"]]:
+    def query_filters(self, q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"],
+                      bf16: bool = False) -> tuple[Float[torch.Tensor, "B R C n n"], Float[torch.Tensor, "B"]]:
         """{Rot_r(F_q(m_trg))}_r and the number of observed query cells."""
         obs = (q_cnt > 0).to(q_lat.dtype)
-        q = self.f_q(q_lat) * obs.unsqueeze(1)
+        q = _unet(self.f_q, q_lat, bf16) * obs.unsqueeze(1)
         return rotate_all(q, self.cfg.rotations), obs.flatten(1).sum(1)
 
     def forward(
         self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"],
         q_lat: Float[torch.Tensor, "N D n n"], q_cnt: Float[torch.Tensor, "N n n"],
         map_idx: torch.Tensor | None = None,
+        bf16: bool = False,
     ) -> LocalizerOutput:
         """F_loc on N (map, query map) pairs: query i goes with map ``map_idx[i]`` of the B maps (default i), so F_k
-        and the key spectrum are computed once per map.
+        and the key spectrum are computed once per map. ``bf16``: the two U-Nets under CPU bfloat16 autocast
+        (inference speed, AMX; their outputs, the correlation and the heads stay float32).
 
         Each map runs on its window :func:`observed_window` (the observed cells' bounding box plus a margin, sized
         for a fast FFT); outputs are pasted back on the full grid (log-heatmap -inf and correlation 0 outside)."""
@@ -242,19 +244,20 @@ class Localizer(nn.Module):
             sel = (map_idx == m).nonzero().squeeze(1)
             r0, r1, c0, c1 = observed_window(counts[m : m + 1], self.cfg.query_cells, self.cfg.window_margin)
             lat, cnt = latents[m : m + 1, :, r0:r1, c0:c1], counts[m : m + 1, r0:r1, c0:c1]
-            log_w, head_m, corr_w = self.forward_window(lat, cnt, q_lat[sel], q_cnt[sel], torch.zeros_like(sel))
+            log_w, head_m, corr_w = self.forward_window(lat, cnt, q_lat[sel], q_cnt[sel], torch.zeros_like(sel), bf16)
             log_e = log_e.index_put((sel,), F.pad(log_w, (c0, Wm - c1, r0, Hm - r1), value=float("-inf")))
             corr = corr.index_put((sel,), F.pad(corr_w, (c0, Wm - c1, r0, Hm - r1)))
             heading = heading.index_put((sel,), head_m)
         return LocalizerOutput(log_e, heading, corr)
 
     def forward_window(
-        self, lat: torch.Tensor, cnt: torch.Tensor, q_lat: torch.Tensor, q_cnt: torch.Tensor, map_idx: torch.Tensor
+        self, lat: torch.Tensor, cnt: torch.Tensor, q_lat: torch.Tensor, q_cnt: torch.Tensor, map_idx: torch.Tensor,
+        bf16: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """F_loc on already cropped maps: (log-heatmap, heading logits, correlation) on that grid, per query."""
         H, W = lat.shape[-2:]
-        key_f = self.key_features(lat, cnt).index_select(0, map_idx)
-        filt, nq = self.query_filters(q_lat, q_cnt)
+        key_f = self.key_features(lat, cnt, bf16).index_select(0, map_idx)
+        filt, nq = self.query_filters(q_lat, q_cnt, bf16)
         corr = correlate_fft(key_f, filt, H, W) / nq.clamp(min=1.0).view(-1, 1, 1, 1)
         support = heatmap_support(cnt, self.cfg.support_dilation).index_select(0, map_idx)
         logits = self.e1(corr).squeeze(1) + self.corr_scale * corr.amax(1)
@@ -270,6 +273,14 @@ class Localizer(nn.Module):
                                                                          / feat.shape[-2])
         pooled = (feat * att).flatten(2).sum(2)
         return self.e2_mlp(torch.cat([pooled, profile * 10.0], 1))
+
+
+def _unet(net: "UNet", x: Float[torch.Tensor, "B C H W"], bf16: bool) -> Float[torch.Tensor, "B O H W"]:
+    """``net(x)``, under CPU bfloat16 autocast when ``bf16`` (inference only), returned in ``x``'s dtype."""
+    if not bf16:
+        return net(x)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        return net(x).to(x.dtype)
 
 
 def heading_bin(yaw: Float[torch.Tensor, "B"], bins: int) -> torch.Tensor:
@@ -402,17 +413,19 @@ class LocalizationResult:
 @torch.no_grad()
 def localize(
     loc: Localizer, model: "RNRMap", latents: Float[torch.Tensor, "D Hm Wm"], counts: Float[torch.Tensor, "Hm Wm"],
-    rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, "H W"],
+    rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, "H W"], bf16: bool = False,
 ) -> LocalizationResult:
-    """Localize one query RGB-D (rgb in [0, 1], z-depth metres) in a map: m_trg, F_loc, argmax and heading."""
+    """Localize one query RGB-D (rgb in [0, 1], z-depth metres) in a map: m_trg, F_loc, argmax and heading.
+
+    ``bf16`` (opt-in speed mode): the query encoder and F_loc's U-Nets under CPU bfloat16 autocast."""
     from rnr_viz.geometry.camera import Intrinsics
     from rnr_viz.model.query import embed_query
 
     K = Intrinsics.from_hfov(*rgb.shape[-2:])
     m = model.cfg.map
-    feat = model.encode(rgb.unsqueeze(0), depth.unsqueeze(0))
+    feat = model.encode(rgb.unsqueeze(0), depth.unsqueeze(0), bf16=bf16)
     q_lat, q_cnt = embed_query(feat, depth.unsqueeze(0), K, loc.cfg.query_cells, m.cell_size, m.max_depth)
-    out = loc(latents.unsqueeze(0), counts.unsqueeze(0), q_lat, q_cnt)
+    out = loc(latents.unsqueeze(0), counts.unsqueeze(0), q_lat, q_cnt, bf16=bf16)
     d = decode(out, m.cell_size)
     return LocalizationResult(out.log_heatmap[0].exp().numpy(), (int(d["cell"][0, 0]), int(d["cell"][0, 1])),
                               (float(d["xz"][0, 0]), float(d["xz"][0, 1])), float(d["yaw"][0]),

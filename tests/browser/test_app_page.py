@@ -182,3 +182,26 @@ def test_episode_and_view_controls_through_the_page(page: Page, viewer: RnrVizAp
     assert poll(lambda: viewer.state.session.done and len(viewer.state.session.recording.records) == 2,
                 timeout_s=15.0), len(viewer.state.session.recording.records)
     assert viewer.state.view_index == 0
+
+
+def test_click_on_the_floor_captures_a_query(page: Page, viewer: RnrVizApp) -> None:
+    """With "Click floor to capture" on, a click in the 3-D view where the agent stands (camera looking down at it)
+    captures a query there, localizes it, and "Use as goal" makes it the episode's goal."""
+    assert poll(lambda: len(viewer.server.get_clients()) >= 1, timeout_s=10.0)
+    viewer.look_from_above(None)
+    page.wait_for_timeout(1500)  # the camera move reaches the page
+    page.get_by_role("tab", name="Inspect").click()
+    gui_input(page, "Click floor to capture").click()
+    assert poll(lambda: viewer.query.capture_on_click, timeout_s=10.0)
+    box = page.locator("canvas").first.bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    assert poll(lambda: viewer.state.query.pose_world is not None, timeout_s=20.0)
+    hit = viewer.state.query.pose_world
+    assert np.hypot(hit.x - START_POSE.x, hit.z - START_POSE.z) < 1.5, hit  # the floor around the agent
+    assert poll(lambda: viewer.state.query.result is not None, timeout_s=20.0)
+    page.get_by_role("button", name="Use as goal").click()
+    assert poll(lambda: viewer.state.session.episode is not None
+                and np.hypot(viewer.state.session.episode.goal.x - hit.x,
+                             viewer.state.session.episode.goal.z - hit.z) < 1e-6, timeout_s=20.0)
+    gui_input(page, "Click floor to capture").click()

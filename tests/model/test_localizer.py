@@ -92,6 +92,20 @@ def test_untrained_localizer_is_raw_correlation_and_finds_patch(cfg, yaw_idx):
     assert d["xz"][0].tolist() == [(c0 - 32) * 0.25, (r0 - 32) * 0.25]
 
 
+def test_bf16_unets_find_the_same_patch_with_float32_outputs():
+    """The opt-in bfloat16 U-Nets (``bf16=True``) keep float32 outputs, close to the float32 run, same peak."""
+    torch.manual_seed(0)
+    m, q, r0, c0 = _patch_problem(4)
+    loc = Localizer(LocalizerConfig()).eval()
+    counts = torch.ones(1, 64, 64)
+    with torch.no_grad():
+        ref = loc(m[None], counts, q[None], torch.ones(1, N, N))
+        out = loc(m[None], counts, q[None], torch.ones(1, N, N), bf16=True)
+    assert out.log_heatmap.dtype == torch.float32 and out.heading_logits.dtype == torch.float32
+    assert tuple(decode(out, peak_radius=0)["cell"][0]) == tuple(decode(ref, peak_radius=0)["cell"][0]) == (r0, c0)
+    assert float((out.corr - ref.corr).abs().max()) < 0.05 * float(ref.corr.abs().max())
+
+
 @pytest.mark.parametrize("dilation", [0, 2])
 def test_heatmap_masked_to_its_support_and_normalised(dilation):
     torch.manual_seed(1)
