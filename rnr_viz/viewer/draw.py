@@ -20,8 +20,8 @@ from rnr_viz.viewer.records import StepRecord
 if TYPE_CHECKING:
     from rnr_viz.viewer.controller import RnrVizApp
 
-PLOT_PERIOD_S = 1.0
-"""The plotly figure is redrawn at most this often while playing (plotly updates are slow)."""
+PLOT_PERIOD_S = 0.5
+"""The plot is redrawn at most this often while playing."""
 
 
 def records_until(app: "RnrVizApp", rec: StepRecord) -> list[StepRecord]:

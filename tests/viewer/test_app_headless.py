@@ -106,6 +106,11 @@ def test_oracle_reaches_goal_and_counts_sr(app: RnrVizApp) -> None:
     assert app.state.session.done
     assert app.state.session.summary.mean("success_nrns") == 1.0
     assert "SR 100 %" in app.stats.numbers.content
+    # the chart holds every step: step, distance to goal (falling to the goal), drift, tracking error (no tracker: NaN)
+    steps, dist, drift, est = app.stats.plot.data
+    n = len(app.state.session.recording.records)
+    assert steps.tolist() == [float(r.step) for r in app.state.session.recording.records] and len(dist) == n
+    assert dist[-1] < min(1.0, dist[0]) and np.allclose(drift, 0.0) and np.isnan(est).all()
 
 
 def test_manual_play_and_unavailable_agent_notify(app: RnrVizApp) -> None:

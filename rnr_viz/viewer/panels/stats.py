@@ -1,10 +1,14 @@
 """Live numbers (step, distance to goal, SR / SPL over the episodes run so far, Hz per module) and a plot over time
-(distance to goal and pose errors) drawn with plotly."""
+(distance to goal and pose errors) drawn with viser's uPlot chart.
+
+uPlot rather than plotly: the page has to load plotly.js (megabytes) before it draws anything else, which delayed the
+scene by 2.2 s in headless Chromium (4.8 -> 2.6 s from connecting to the mesh drawn, measured with and without the
+plot), and each plotly update re-lays out the figure; a uPlot update only sends the arrays."""
 
 import math
 from dataclasses import dataclass
 
-import plotly.graph_objects as go
+import numpy as np
 import viser
 
 from rnr_viz.viewer.records import StepRecord
@@ -16,18 +20,14 @@ class StatsPanel:
     """Handles of the statistics panel."""
 
     numbers: viser.GuiMarkdownHandle
-    plot: viser.GuiPlotlyHandle
-    figure: go.Figure
-    """The one figure, built once (plotly's layout validation is slow); only its traces' data change."""
+    plot: viser.GuiUplotHandle
 
     def show_numbers(self, rec: StepRecord, summary: EpisodeSummary, hz: dict[str, float], done: bool,
                      agent: str) -> None:
         self.numbers.content = numbers_markdown(rec, summary, hz, done, agent)
 
     def show_plot(self, records: list[StepRecord]) -> None:
-        for trace, ys in zip(self.figure.data, plot_series(records)):
-            trace.x, trace.y = [r.step for r in records], ys
-        self.plot.figure = self.figure
+        self.plot.data = plot_data(records)
 
 
 def _fmt(v: float, unit: str = "", pct: bool = False) -> str:
@@ -79,24 +79,37 @@ def plot_series(records: list[StepRecord]) -> tuple[list, list, list]:
     return dist, drift, est
 
 
-def time_plot(records: list[StepRecord]) -> go.Figure:
-    """Distance to goal, odometry drift and tracking error (m) over the steps."""
-    steps = [r.step for r in records]
+def plot_data(records: list[StepRecord]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The chart's arrays: step, distance to goal, odometry drift, tracking error (NaN where unknown: not drawn)."""
     dist, drift, est = plot_series(records)
-    fig = go.Figure()
-    fig.add_trace(go.Scatter(x=steps, y=dist, name="distance to goal", line={"color": "#f0c020"}))
-    fig.add_trace(go.Scatter(x=steps, y=drift, name="odometry drift", line={"color": "#f0a028", "dash": "dot"}))
-    fig.add_trace(go.Scatter(x=steps, y=est, name="tracking error", line={"color": "#3c8cff"}))
-    axis = {"gridcolor": "#3a3f4b", "zerolinecolor": "#3a3f4b", "color": "#c8ccd4"}
-    fig.update_layout(margin={"l": 36, "r": 8, "t": 8, "b": 30}, height=210, font={"color": "#c8ccd4", "size": 11},
-                      legend={"orientation": "h", "y": -0.3}, xaxis={**axis, "title": "step"},
-                      yaxis={**axis, "title": "m"}, paper_bgcolor="rgba(0,0,0,0)", plot_bgcolor="rgba(0,0,0,0)")
-    return fig
+    to_array = lambda v: np.array([math.nan if x is None else x for x in v], np.float64)  # noqa: E731
+    return (np.array([r.step for r in records], np.float64), to_array(dist), to_array(drift), to_array(est))
+
+
+TEXT_COLOR, GRID_COLOR = "#c8ccd4", "#3a3f4b"
+SERIES: tuple[tuple[str, str, list[int] | None], ...] = (
+    ("distance to goal (m)", "#f0c020", None),
+    ("odometry drift (m)", "#f0a028", [4, 4]),
+    ("tracking error (m)", "#3c8cff", None),
+)
+"""Label, colour and dash of each plotted series."""
 
 
 def build_stats_panel(server: viser.ViserServer) -> StatsPanel:
     """Add the numbers and the plot to the current GUI container."""
     numbers = server.gui.add_markdown("")
-    figure = time_plot([])
-    plot = server.gui.add_plotly(figure, aspect=1.6, config={"displayModeBar": False})
-    return StatsPanel(numbers, plot, figure)
+    series = [viser.uplot.Series(label="step")]
+    for label, color, dash in SERIES:
+        s = viser.uplot.Series(label=label, stroke=color, width=2)
+        if dash is not None:
+            s["dash"] = dash
+        series.append(s)
+    axis = viser.uplot.Axis(stroke=TEXT_COLOR, grid={"stroke": GRID_COLOR, "width": 1},
+                            ticks={"stroke": GRID_COLOR, "width": 1})
+    plot = server.gui.add_uplot(
+        plot_data([]), tuple(series), aspect=1.6,
+        scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+        axes=(viser.uplot.Axis(**axis, label="step"), viser.uplot.Axis(**axis, label="m")),
+        legend=viser.uplot.Legend(show=True, live=False),
+    )
+    return StatsPanel(numbers, plot)
