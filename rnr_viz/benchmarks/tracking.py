@@ -93,8 +93,14 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
             "ms": ms, "skipped": skipped}
 
 
+LATER_OPTIONS: dict[str, object] = {"trim": 0.0}
+"""TrackerConfig fields added after tracking parts were first saved, with their defaults."""
+
+
 def _config_key(tcfg: dict, ae_path: str, steps: int, seed: int, split: str = "test") -> str:
     """Hash of everything that decides a trajectory's result (the weights by content, not by path)."""
+    # options added later are left out at their default, so parts saved before they existed still load
+    tcfg = {k: v for k, v in tcfg.items() if not (k in LATER_OPTIONS and v == LATER_OPTIONS[k])}
     cfg = {"tracker": tcfg, "steps": steps, "seed": seed}
     if split != "test":  # the test split's key stays what it was before the option existed
         cfg["split"] = split
@@ -167,6 +173,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--blend", type=float, default=TrackerConfig.blend, help="damping of the correction")
     ap.add_argument("--min-gain", type=float, default=TrackerConfig.min_gain,
                     help="keep the odometry pose unless the loss falls by this fraction")
+    ap.add_argument("--trim", type=float, default=TrackerConfig.trim,
+                    help="share of the highest-residual pixels left out of the loss (trimmed L1)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -182,7 +190,7 @@ def main(argv: list[str] | None = None) -> dict:
     tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale,
                                       observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
                                       w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
-                                      min_gain=a.min_gain))
+                                      min_gain=a.min_gain, trim=a.trim))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

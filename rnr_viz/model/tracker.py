@@ -11,6 +11,7 @@ fewer than ``min_coverage`` of the sampled pixels, back-projected from the odome
 (there is nothing to render against).
 """
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -63,6 +64,8 @@ class TrackerConfig:
     """Returned pose = odometry + blend * (lowest-loss pose - odometry): < 1 damps the correction."""
     min_gain: float = 0.0
     """Keep the odometry pose unless the lowest loss is below (1 - min_gain) * the odometry pose's loss."""
+    trim: float = 0.0
+    """Share of the sampled pixels with the largest residuals left out of the loss at each iterate (trimmed L1)."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -80,9 +83,15 @@ class TrackInfo:
 
 
 def photometric_loss(rgb: torch.Tensor, depth: torch.Tensor, gt_rgb: torch.Tensor, gt_depth: torch.Tensor,
-                     w_depth: float, max_depth: float) -> torch.Tensor:
-    """``mean |rgb - gt| + w_depth * mean |depth - gt| / max_depth``."""
-    return (rgb - gt_rgb).abs().mean() + w_depth * ((depth - gt_depth).abs() / max_depth).mean()
+                     w_depth: float, max_depth: float, trim: float = 0.0) -> torch.Tensor:
+    """``mean |rgb - gt| + w_depth * mean |depth - gt| / max_depth``; with ``trim`` > 0 the mean over pixels of
+    ``mean_c |rgb - gt| + w_depth |depth - gt| / max_depth`` keeps only the ``1 - trim`` lowest (a trimmed L1: pixels
+    the map renders wrongly whatever the pose, occlusions, unmapped space, do not pull the pose)."""
+    if trim <= 0.0:
+        return (rgb - gt_rgb).abs().mean() + w_depth * ((depth - gt_depth).abs() / max_depth).mean()
+    per_pixel = (rgb - gt_rgb).abs().mean(1) + w_depth * (depth - gt_depth).abs() / max_depth  # (N,)
+    keep = max(1, int(math.ceil((1.0 - trim) * per_pixel.numel())))
+    return torch.topk(per_pixel, keep, largest=False).values.mean()
 
 
 class Tracker:
@@ -144,7 +153,8 @@ class Tracker:
             offsets = [0.0] + [sgn * np.deg2rad(deg) for deg in cfg.yaw_scan_deg for sgn in (1.0, -1.0)]
             cands = [pose_init + torch.tensor([0.0, 0.0, o], dtype=pose_init.dtype) for o in offsets]
             with torch.no_grad():
-                scan_losses = [float(photometric_loss(*render(p, pix), gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth))
+                scan_losses = [float(photometric_loss(*render(p, pix), gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth,
+                                                        cfg.trim))
                                for p in cands]
             pose_init = cands[int(np.argmin(scan_losses))]
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
@@ -156,7 +166,7 @@ class Tracker:
             last = i == cfg.iterations
             with torch.set_grad_enabled(not last):
                 rgb, depth = render(pose, pix)
-                loss = photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth)
+                loss = photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth, cfg.trim)
             losses.append(float(loss.detach()))
             if losses[-1] < best_loss:
                 best_pose, best_loss, best_i = pose.detach().clone(), losses[-1], i

@@ -158,3 +158,20 @@ def test_min_gain_keeps_odometry_and_blend_damps():
     kept, loss, info = Tracker(None, TrackerConfig(iterations=30, lr=0.02, min_gain=0.999)).optimise(
         room_render, gt_rgb[pix], gt_depth[pix], pix, init)
     assert torch.equal(kept, init) and loss == info.init_loss
+
+
+def test_trimmed_loss_drops_the_worst_pixels_only():
+    """trim 0 is the plain L1 sum of means; trim 0.25 on 4 pixels leaves out the one outlier, and its gradient
+    reaches only the kept pixels."""
+    from rnr_viz.model.tracker import photometric_loss
+
+    gt_rgb, gt_d = torch.zeros(4, 3), torch.ones(4)
+    rgb = torch.tensor([[0.1] * 3, [0.2] * 3, [0.1] * 3, [0.9] * 3], requires_grad=True)
+    d = torch.tensor([1.0, 1.5, 1.0, 5.0])
+    plain = photometric_loss(rgb, d, gt_rgb, gt_d, 1.0, 10.0)
+    assert math.isclose(float(plain), float((rgb - gt_rgb).abs().mean() + ((d - gt_d).abs() / 10).mean()), rel_tol=1e-6)
+    assert math.isclose(float(photometric_loss(rgb, d, gt_rgb, gt_d, 1.0, 10.0, trim=0.0)), float(plain))
+    trimmed = photometric_loss(rgb, d, gt_rgb, gt_d, 1.0, 10.0, trim=0.25)
+    assert math.isclose(float(trimmed), (0.1 + (0.2 + 0.05) + 0.1) / 3, rel_tol=1e-6)
+    (g,) = torch.autograd.grad(trimmed, [rgb])
+    assert float(g[3].abs().sum()) == 0.0 and bool((g[:3] != 0).all())
