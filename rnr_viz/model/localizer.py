@@ -103,6 +103,7 @@ class UNet(nn.Module):
                 self.skip.weight[i, i] = 1.0
 
     def forward(self, x: Float[torch.Tensor, "B C H W"]) -> Float[torch.Tensor, "B O H W"]:
+        x = x.contiguous(memory_format=torch.channels_last)
         x1 = self.inc(x)
         x2 = self.down1(x1)
         x3 = self.down2(x2)
@@ -204,6 +205,9 @@ class Localizer(nn.Module):
         self.e2_conv = nn.Sequential(nn.Conv2d(R, hh, 3, 2, 1), nn.GroupNorm(4, hh), nn.ReLU(inplace=True),
                                      nn.Conv2d(hh, hh, 3, padding=1), nn.GroupNorm(4, hh), nn.ReLU(inplace=True))
         self.e2_mlp = nn.Sequential(nn.Linear(hh + R, 64), nn.ReLU(inplace=True), nn.Linear(64, cfg.heading_bins))
+        # channels-last convolutions (oneDNN's fast layout on this CPU: F_k on a 64 x 80 window 7.5 -> 5.0 ms, equal to
+        # 1e-6); loaded weights keep the layout (load_state_dict copies into these parameters)
+        self.to(memory_format=torch.channels_last)
 
     def key_features(self, latents: Float[torch.Tensor, "B D Hm Wm"], counts: Float[torch.Tensor, "B Hm Wm"],
                      bf16: bool = False) -> torch.Tensor:

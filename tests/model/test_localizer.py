@@ -106,6 +106,25 @@ def test_bf16_unets_find_the_same_patch_with_float32_outputs():
     assert float((out.corr - ref.corr).abs().max()) < 0.05 * float(ref.corr.abs().max())
 
 
+def test_channels_last_layout_gives_the_nchw_outputs():
+    """The localizer's convolutions run channels-last (speed); a copy in the default layout gives the same outputs."""
+    import copy
+
+    torch.manual_seed(3)
+    loc = Localizer(LocalizerConfig()).eval()
+    for m in loc.modules():  # a trained-like model: non-zero heads so every layer matters
+        if isinstance(m, torch.nn.Conv2d):
+            torch.nn.init.normal_(m.weight, std=0.1)
+    assert loc.f_k.inc[0].weight.is_contiguous(memory_format=torch.channels_last)
+    nchw = copy.deepcopy(loc).to(memory_format=torch.contiguous_format)
+    lat, counts = torch.randn(1, 32, 64, 64), torch.ones(1, 64, 64)
+    q, qc = torch.randn(1, 32, N, N), torch.ones(1, N, N)
+    with torch.no_grad():
+        a, b = loc(lat, counts, q, qc), nchw(lat, counts, q, qc)
+    assert torch.allclose(a.log_heatmap, b.log_heatmap, atol=1e-4)
+    assert torch.allclose(a.heading_logits, b.heading_logits, atol=1e-4)
+
+
 @pytest.mark.parametrize("dilation", [0, 2])
 def test_heatmap_masked_to_its_support_and_normalised(dilation):
     torch.manual_seed(1)
