@@ -82,8 +82,13 @@ def plot_series(records: list[StepRecord]) -> tuple[list, list, list]:
 def plot_data(records: list[StepRecord]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The chart's arrays: step, distance to goal, odometry drift, tracking error (NaN where unknown: not drawn)."""
     dist, drift, est = plot_series(records)
-    to_array = lambda v: np.array([math.nan if x is None else x for x in v], np.float64)  # noqa: E731
-    return (np.array([r.step for r in records], np.float64), to_array(dist), to_array(drift), to_array(est))
+    steps = np.array([r.step for r in records], np.float64)
+    return steps, _nan_array(dist), _nan_array(drift), _nan_array(est)
+
+
+def _nan_array(values: list) -> np.ndarray:
+    """float64 array of ``values`` with None as NaN."""
+    return np.array([math.nan if v is None else v for v in values], np.float64)
 
 
 TEXT_COLOR, GRID_COLOR = "#c8ccd4", "#3a3f4b"
