@@ -58,6 +58,8 @@ class RnrVizApp:
         self._stopped = threading.Event()
         self._clients: dict[int, ClientViewWorker] = {}
         self._client_images: dict[int, viser.GuiImageHandle] = {}
+        self._client_images_lock = threading.Lock()
+        """Guards ``_client_images``: a novel view finishing as its browser leaves must not write to the closed page."""
         self.gt_renderer = Renderer(state.scene, state.sim.intrinsics)
         self.plan_canvas = draw.make_plan_canvas(self)
         self._draw_scene_mesh()
@@ -214,7 +216,8 @@ class RnrVizApp:
         with client.gui.add_folder("Novel view (your camera)", expand_by_default=True):
             client.gui.add_markdown("RNR-Map render | ground truth, from your camera's floor position and heading")
             image = client.gui.add_image(np.zeros((64, 132, 3), np.uint8), format="png")
-        self._client_images[client.client_id] = image
+        with self._client_images_lock:
+            self._client_images[client.client_id] = image
 
         def get_camera() -> CameraState | None:
             cam = client.camera
@@ -229,7 +232,8 @@ class RnrVizApp:
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         worker = self._clients.pop(client.client_id, None)
-        self._client_images.pop(client.client_id, None)
+        with self._client_images_lock:
+            self._client_images.pop(client.client_id, None)
         if worker is not None:
             threading.Thread(target=worker.stop, daemon=True).start()  # do not block viser's event loop
 
@@ -241,9 +245,11 @@ class RnrVizApp:
             mapper, state = self.state.session.mapper, self.state.session.mapper.state
         rnr, _ = mapper.render_camera(cam.T_world_cam, K, state)
         gt = self.gt_renderer.with_intrinsics(K).render(cam.T_world_cam).rgb
-        image = self._client_images.get(client_id)
-        if image is not None:
-            image.image = upscale(side_by_side(rnr, gt), 256)
+        pair = upscale(side_by_side(rnr, gt), 256)
+        with self._client_images_lock:
+            image = self._client_images.get(client_id)
+            if image is not None:
+                image.image = pair
 
     def stop(self) -> None:
         """Stop the workers and the server."""

@@ -42,7 +42,13 @@ def real_page(browser: Browser, real_viewer: RnrVizApp) -> Iterator[Page]:
 
 
 def _pixels(img: Locator) -> np.ndarray:
-    return np.asarray(Image.open(io.BytesIO(img.screenshot())).convert("RGB")).astype(np.float32)
+    """The element's pixels, from a page screenshot clipped to its box (a locator screenshot waits for the element
+    to be "stable", which a panel whose image the live loop keeps replacing may never be on a loaded machine)."""
+    img.wait_for(state="visible", timeout=10_000)
+    box = img.bounding_box()
+    assert box is not None and box["width"] > 0 and box["height"] > 0, box
+    png = img.page.screenshot(clip=box)
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.float32)
 
 
 def _mean_diff(a: np.ndarray, b: np.ndarray) -> float:
@@ -94,15 +100,21 @@ def test_ablation_switches_in_the_page_pick_the_variants(real_page: Page, real_v
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr")
     latent = gui_input(page, "Latent score")
     expect(latent).to_be_enabled(timeout=10_000)
+    expect(latent).to_be_checked(timeout=10_000)  # the page has the rnr agent's switches before the click
     latent.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr_no_latent", timeout_s=30.0)
-    assert real_viewer.state.step == 0
+    # the restarted episode (agent name first, then its first record)
+    assert poll(lambda: real_viewer.state.session.last is not None and real_viewer.state.step == 0, timeout_s=30.0)
     expect(latent).not_to_be_checked(timeout=10_000)
     latent.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr", timeout_s=30.0)
-    gui_input(page, "F_track").click()
+    track = gui_input(page, "F_track")
+    expect(latent).to_be_checked(timeout=10_000)
+    expect(track).to_be_checked(timeout=10_000)
+    track.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr_no_track", timeout_s=30.0)
-    gui_input(page, "F_track").click()
+    expect(track).not_to_be_checked(timeout=10_000)
+    track.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr", timeout_s=30.0)
 
 
