@@ -1,7 +1,7 @@
 """CLI: evaluate an image-goal agent on an episode file and print the per-split table (RNR-Map Table 1 protocol).
 
 ``python -m rnr_viz.eval --agent oracle|random|rnr|rnr_no_latent|rnr_latent_only|rnr_no_track|frontier|rnr_gt_stop
---episodes episodes/test.json.gz [--noise] [--limit N] [--per-split N] [--workers N] [--out benchmarks/results/eval_<agent>.json]``
+--episodes episodes/test.json.gz [--noise] [--limit N] [--per-split N] [--workers N] [--order interleave] [--out benchmarks/results/eval_<agent>.json]``
 
 Episodes are independent jobs run by an :class:`EpisodeExecutor` (in-process, or a process pool with one
 torch thread per worker); each result is appended to ``<out stem>.episodes.jsonl`` as it finishes, and a rerun skips
@@ -21,7 +21,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Protocol
+from typing import Literal, Protocol
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -60,6 +60,10 @@ class EvalConfig:
     """Render observations even if the agent does not need images (agents that need them always get them)."""
     workers: int = 1
     """Parallel worker processes (one torch thread each); 1 runs in this process."""
+    order: Literal["file", "interleave"] = "file"
+    """Order the episodes still to run are started in: file order, or interleaved (round robin over the splits,
+    and within a split over its scenes) so that an interrupted run's results so far cover every split and scene
+    evenly. Results do not depend on it (each episode is reseeded by its id) and are reported in file order."""
     resume: bool = True
     """Skip episodes already in the per-episode JSONL (an interrupted run continues); False starts it afresh."""
     jsonl: Path | None = None
@@ -119,6 +123,25 @@ def first_per_split(episodes: list[Episode], n: int | None) -> list[Episode]:
         if seen.get(e.split, 0) < n:
             seen[e.split] = seen.get(e.split, 0) + 1
             out.append(e)
+    return out
+
+
+def interleave(episodes: list[Episode]) -> list[Episode]:
+    """The same episodes, reordered round robin over the splits (in order of first appearance), each split's own
+    sequence round robin over its scenes; within one (split, scene) the file order is kept. Any prefix of the result
+    holds about as many episodes of every split, spread over that split's scenes."""
+    by_split: dict[str, dict[str, list[Episode]]] = {}
+    for e in episodes:
+        by_split.setdefault(e.split, {}).setdefault(e.scene_id, []).append(e)
+    per_split = [_round_robin(list(scenes.values())) for scenes in by_split.values()]
+    return _round_robin(per_split)
+
+
+def _round_robin(queues: list[list[Episode]]) -> list[Episode]:
+    """One item from each queue in turn, skipping emptied queues."""
+    out: list[Episode] = []
+    for k in range(max((len(q) for q in queues), default=0)):
+        out.extend(q[k] for q in queues if k < len(q))
     return out
 
 
@@ -296,6 +319,8 @@ def run_resumable(episodes: list[Episode], cfg: EvalConfig, executor: EpisodeExe
     wanted = {e.episode_id for e in episodes}
     done = {r.episode_id: r for r in read_results_jsonl(jsonl) if r.episode_id in wanted}
     todo = [e for e in episodes if e.episode_id not in done]
+    if cfg.order == "interleave":
+        todo = interleave(todo)
     if progress is not None and done:
         progress(len(done))
     torn = jsonl.is_file() and jsonl.stat().st_size > 0 and not jsonl.read_bytes().endswith(b"\n")

@@ -129,19 +129,40 @@ class GoalPoints:
         self.g = gray[v[ok], u[ok]].astype(np.float32)  # (P,)
 
 
+_BLOCK_ELEMENTS = 32768
+"""Poses x points evaluated at once by :func:`pose_costs`: blocks that stay in the cache (the 7,225-pose coarse grid
+at once was 2x slower); each pose's row is computed the same way whatever the block, so the costs are identical."""
+
+
 def pose_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
                theta: Float[np.ndarray, "N"], tx: Float[np.ndarray, "N"], tz: Float[np.ndarray, "N"],
                cfg: DirectAlignConfig) -> tuple[Float[np.ndarray, "N"], Float[np.ndarray, "N"]]:
     """(mean cost, visible fraction) of N candidate poses; see the module docstring."""
-    H, W = depth.shape
     P = pts.p.shape[0]
     if P == 0:
         return np.ones(len(theta)), np.zeros(len(theta))
     f32 = np.float32
-    c, s = np.cos(theta).astype(f32)[:, None], np.sin(theta).astype(f32)[:, None]
+    cos_n, sin_n = np.cos(theta).astype(f32), np.sin(theta).astype(f32)
+    tx_n, tz_n = tx.astype(f32), tz.astype(f32)
+    cost_n, agree_n = np.empty(len(theta), f32), np.empty(len(theta))
+    rows = max(1, _BLOCK_ELEMENTS // P)
+    for a in range(0, len(theta), rows):
+        b = min(len(theta), a + rows)
+        cost_n[a:b], agree_n[a:b] = _block_costs(pts, gray, depth, K, cos_n[a:b, None], sin_n[a:b, None],
+                                                 tx_n[a:b, None], tz_n[a:b, None], cfg)
+    return cost_n, agree_n
+
+
+def _block_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                 c: Float[np.ndarray, "B 1"], s: Float[np.ndarray, "B 1"], tx: Float[np.ndarray, "B 1"],
+                 tz: Float[np.ndarray, "B 1"], cfg: DirectAlignConfig
+                 ) -> tuple[Float[np.ndarray, "B"], Float[np.ndarray, "B"]]:
+    """:func:`pose_costs` of one block of B poses (float32 cos, sin, tx, tz)."""
+    H, W = depth.shape
+    f32 = np.float32
     x, y, z = pts.p[:, 0][None], pts.p[:, 1][None], pts.p[:, 2][None]
-    xc = c * x + s * z + tx.astype(f32)[:, None]  # (N, P)
-    zc = -s * x + c * z + tz.astype(f32)[:, None]
+    xc = c * x + s * z + tx  # (B, P)
+    zc = -s * x + c * z + tz
     front = zc > 0.1
     inv = 1.0 / np.where(front, zc, f32(1.0))
     u = np.floor(xc * inv * f32(K.fx) + f32(K.cx)).astype(np.int32)

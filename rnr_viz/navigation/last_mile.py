@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+import torch
 from jaxtyping import Float, UInt8
 
 from rnr_viz.geometry.camera import Intrinsics, project, unproject
@@ -100,6 +101,38 @@ def _gray(rgb: UInt8[np.ndarray, "H W 3"], scale: float) -> np.ndarray:
     return g
 
 
+_EXACT_INT_LIMIT = 2.0 ** 24
+"""float32 holds every integer below this exactly."""
+
+
+def _integer_valued(desc: Float[np.ndarray, "N D"]) -> bool:
+    """Whether descriptors are whole numbers small enough that their squared distances are exact in float32
+    (OpenCV's SIFT writes whole numbers 0-255, L2 norm ~512)."""
+    d = np.asarray(desc, np.float32)
+    return bool(np.array_equal(d, np.rint(d))) and float((d.astype(np.float64) ** 2).sum(1).max(initial=0.0)) * 4 \
+        < _EXACT_INT_LIMIT
+
+
+def ratio_test_matches(desc_q: Float[np.ndarray, "Nq D"], desc_t: Float[np.ndarray, "Nt D"], ratio: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Lowe's ratio test on each query descriptor's two nearest train descriptors (L2): (query, train) indices of
+    the kept matches, in query order. For integer-valued descriptors (:func:`_integer_valued`) every squared
+    distance ``|q|^2 + |t|^2 - 2 q.t`` is a whole number below 2^24, so one float32 matrix product gives it exactly,
+    whatever order the sums run in; its float32 square root is then the distance ``cv2.BFMatcher(cv2.NORM_L2)``
+    reports, and the kept matches are those of ``knnMatch(k=2)`` + the ratio test (a tie for the nearest fails the
+    test either way), several times faster (``tests/navigation/test_last_mile.py`` checks the two agree)."""
+    if len(desc_q) == 0 or len(desc_t) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    q = torch.from_numpy(np.ascontiguousarray(desc_q, np.float32))
+    t = torch.from_numpy(np.ascontiguousarray(desc_t, np.float32))
+    sq_q, sq_t = (q * q).sum(1), (t * t).sum(1)
+    d2_qt = torch.addmm(sq_q[:, None] + sq_t[None, :], q, t.T, alpha=-2.0)  # (Nq, Nt) |q - t|^2, exact
+    d2_two, nearest = torch.topk(d2_qt, 2, dim=1, largest=False)  # (Nq, 2), ascending
+    d_two = torch.sqrt(d2_two).numpy().astype(np.float64)
+    keep = d_two[:, 0] < ratio * d_two[:, 1]
+    return np.flatnonzero(keep).astype(np.int64), nearest[:, 0].numpy()[keep].astype(np.int64)
+
+
 class GoalMatcher:
     """SIFT features of the goal image, computed once per episode, matched against each current view.
 
@@ -129,12 +162,15 @@ class GoalMatcher:
         if desc is None or self._goal_desc is None or len(kp) < 2 or len(self._goal_desc) < 2:
             return np.zeros((0, 2)), np.zeros((0, 2))
         cur_uv = np.array([k.pt for k in kp], np.float64) / self.cfg.upscale
-        pairs = self._matcher.knnMatch(desc, self._goal_desc, k=2)
-        good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < self.cfg.ratio * p[1].distance]
-        if not good:
+        if _integer_valued(desc) and _integer_valued(self._goal_desc):
+            qi, ti = ratio_test_matches(desc, self._goal_desc, self.cfg.ratio)
+        else:  # not OpenCV SIFT's integer-valued descriptors: the brute-force matcher itself
+            pairs = self._matcher.knnMatch(desc, self._goal_desc, k=2)
+            good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < self.cfg.ratio * p[1].distance]
+            qi = np.array([m.queryIdx for m in good], np.int64)
+            ti = np.array([m.trainIdx for m in good], np.int64)
+        if not len(qi):
             return np.zeros((0, 2)), np.zeros((0, 2))
-        qi = np.array([m.queryIdx for m in good])
-        ti = np.array([m.trainIdx for m in good])
         return cur_uv[qi], self._goal_uv[ti]
 
     def estimate(self, rgb: UInt8[np.ndarray, "H W 3"], depth: Float[np.ndarray, "H W"],

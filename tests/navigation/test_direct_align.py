@@ -89,3 +89,19 @@ def test_goal_without_depth_is_refused():
     gd = np.ones_like(gg)
     with pytest.raises(ValueError):
         DirectAligner(gg, gd, K).estimate(gg[:64], gd[:64])
+
+
+def test_pose_costs_do_not_depend_on_the_block_size(monkeypatch):
+    """The coarse grid is evaluated in cache-sized blocks: the costs must be bit-identical to one block."""
+    import rnr_viz.navigation.direct_align as da
+
+    gg, gd = _render(0.2, 0.4, 0.1)
+    cg, cd = _render(0.3, -0.8, 0.2)
+    aligner = DirectAligner(gg, gd, K)
+    th, tx, tz = aligner.grid[:, 0], aligner.grid[:, 1], aligner.grid[:, 2]
+    cost, vis = pose_costs(aligner.coarse, cg, cd, K, th, tx, tz, aligner.cfg)
+    assert cost.shape == vis.shape == (len(aligner.grid),) and cost.dtype == np.float32
+    for block in (1, 1000, 10 ** 9):  # one pose per block, a few poses, everything at once
+        monkeypatch.setattr(da, "_BLOCK_ELEMENTS", block)
+        c2, v2 = pose_costs(aligner.coarse, cg, cd, K, th, tx, tz, aligner.cfg)
+        assert np.array_equal(c2, cost) and np.array_equal(v2, vis)

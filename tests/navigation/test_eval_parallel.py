@@ -108,3 +108,34 @@ def test_missing_look_weights_fail_before_any_episode(tmp_path):
     with pytest.raises(FileNotFoundError, match="--look-weights"):
         main(EvalConfig(agent="rnr", look_weights=tmp_path / "nope.pt", out=tmp_path / "r.json"))
     assert not (tmp_path / "r.episodes.jsonl").exists()
+
+
+def _ep_in(i: int, split: str, scene: str) -> Episode:
+    path_type, difficulty = split.split("_")
+    return Episode(f"{split}-{scene}-{i}", scene, Pose2D(0, 0, 0), Pose2D(1, 0, 0), 0.0, 2.0, 2.0, path_type,
+                   difficulty)
+
+
+def test_interleave_spreads_every_prefix_over_splits_and_scenes():
+    from rnr_viz.eval import interleave
+
+    eps = ([_ep_in(i, "straight_easy", "a.glb") for i in range(3)] + [_ep_in(i, "straight_easy", "b.glb")
+                                                                        for i in range(2)]
+           + [_ep_in(i, "curved_hard", "c.glb") for i in range(4)])
+    out = interleave(eps)
+    assert sorted(e.episode_id for e in out) == sorted(e.episode_id for e in eps)
+    assert [e.episode_id for e in out] == [
+        "straight_easy-a.glb-0", "curved_hard-c.glb-0", "straight_easy-b.glb-0", "curved_hard-c.glb-1",
+        "straight_easy-a.glb-1", "curved_hard-c.glb-2", "straight_easy-b.glb-1", "curved_hard-c.glb-3",
+        "straight_easy-a.glb-2"]
+    assert interleave([]) == []
+
+
+def test_interleaved_run_starts_in_round_robin_and_reports_in_file_order(tmp_path):
+    eps = [_ep_in(i, "straight_easy", "a.glb") for i in range(2)] + [_ep_in(i, "curved_hard", "c.glb")
+                                                                     for i in range(2)]
+    ex = FakeExecutor()
+    out = run_resumable(eps, EvalConfig(order="interleave"), ex, tmp_path / "run.jsonl")
+    assert ex.seen == ["straight_easy-a.glb-0", "curved_hard-c.glb-0", "straight_easy-a.glb-1",
+                       "curved_hard-c.glb-1"]
+    assert [r.episode_id for r in out] == [e.episode_id for e in eps]

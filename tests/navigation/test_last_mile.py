@@ -7,7 +7,7 @@ import pytest
 
 from rnr_viz.geometry.camera import Intrinsics, project
 from rnr_viz.geometry.transforms import Pose2D
-from rnr_viz.navigation.last_mile import (GoalMatcher, LastMileConfig, LastMileResult, goal_in_map, solve_goal_pose,
+from rnr_viz.navigation.last_mile import (GoalMatcher, _integer_valued, ratio_test_matches, LastMileConfig, LastMileResult, goal_in_map, solve_goal_pose,
                                          warped_difference)
 
 
@@ -201,3 +201,40 @@ def test_a_tilted_pose_is_rejected():
     res = solve_goal_pose(uv, goal_uv, depth, K)
     assert not res.ok and "tilted 30 deg" in res.reason
     assert solve_goal_pose(uv, goal_uv, depth, K, LastMileConfig(max_tilt_deg=180.0)).ok
+
+
+def test_ratio_test_matches_are_the_brute_force_matchers(box_room):
+    """The matrix-product ratio test keeps exactly the matches of cv2.BFMatcher(NORM_L2).knnMatch(k=2) + the ratio
+    test on SIFT descriptors of rendered views (integer-valued, so its distances are exact)."""
+    import cv2
+
+    from rnr_viz.navigation.last_mile import _gray
+    from rnr_viz.scene.renderer import Renderer
+
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    r = Renderer(box_room, K)
+    sift = cv2.SIFT_create(nfeatures=1000, contrastThreshold=0.01)
+    descs = []
+    for x, z, yaw in [(2.0, 2.5, 0.0), (2.2, 2.3, 0.3), (1.8, 2.9, -0.4), (2.5, 2.0, 1.2)]:
+        _, d = sift.detectAndCompute(_gray(r.render(Pose2D(x, z, yaw).camera_matrix(0.0)).rgb, 2.0), None)
+        assert d is not None and len(d) >= 20 and _integer_valued(d)
+        descs.append(d)
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    kept = 0
+    for q in descs[1:]:
+        for ratio in (0.6, 0.85, 1.0):
+            good = [p[0] for p in bf.knnMatch(q, descs[0], k=2) if p[0].distance < ratio * p[1].distance]
+            qi, ti = ratio_test_matches(q, descs[0], ratio)
+            assert qi.tolist() == [m.queryIdx for m in good] and ti.tolist() == [m.trainIdx for m in good]
+            kept += len(good)
+    assert kept > 50
+    dup = np.concatenate([descs[0][:5], descs[0][:5]])  # every nearest distance tied: the ratio test fails them all
+    assert len(ratio_test_matches(descs[0][:5], dup, 0.85)[0]) == 0
+    assert len(ratio_test_matches(descs[0][:0], descs[0], 0.85)[0]) == 0
+
+
+def test_non_integer_descriptors_use_the_brute_force_matcher():
+    rng = np.random.default_rng(0)
+    assert not _integer_valued(rng.random((10, 128), dtype=np.float32))
+    assert not _integer_valued(np.full((2, 128), 4096.0, np.float32))  # squared distances beyond float32's integers
+    assert _integer_valued(np.rint(rng.random((10, 128)) * 255).astype(np.float32))
