@@ -141,6 +141,14 @@ def pick_examples(recs: list[dict], case_of: list[tuple[TrajectoryCase, int]], n
     return out
 
 
+def floc_rows(name: str, recs: list[dict]) -> list[dict]:
+    """The two recall rows of one F_loc run (heading from the head, and from the best rotation), median ms."""
+    err = np.array([r["err"] for r in recs])
+    ms = float(np.median([r["ms"] for r in recs]))
+    return [recall_rows(f"{name}, heading head)", err, np.array([r["yaw_err"] for r in recs]), ms),
+            recall_rows(f"{name}, heading best rotation)", err, np.array([r["yaw_err_corr"] for r in recs]), ms)]
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench localization")
     ap.add_argument("--queries", type=int, default=1000, help="queries in total (spread over 120 test trajectories)")
@@ -161,26 +169,13 @@ def main(argv: list[str] | None = None) -> dict:
     torch.set_num_threads(a.threads)
     model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant, a.seed)
     cases = make_cases(model, a.queries, a.data_root, a.seed)
-    recs, case_of = [], []
-    for case in cases:
-        for qi in case.q_idx:
-            recs.append(run_floc(loc, model, case, case.rgb[qi], case.depth[qi], int(qi)))
-            case_of.append((case, int(qi)))
-    err = np.array([r["err"] for r in recs])
-    ms = float(np.median([r["ms"] for r in recs]))
-    rows = [recall_rows(f"F_loc ({a.variant}, heading head)", err, np.array([r["yaw_err"] for r in recs]), ms),
-            recall_rows(f"F_loc ({a.variant}, heading best rotation)", err,
-                        np.array([r["yaw_err_corr"] for r in recs]), ms)]
+    case_of = [(case, int(qi)) for case in cases for qi in case.q_idx]
+    recs = [run_floc(loc, model, case, case.rgb[qi], case.depth[qi], qi) for case, qi in case_of]
+    rows = floc_rows(f"F_loc ({a.variant}", recs)
     same_cell = None
     if a.bf16:
-        recs16 = [run_floc(loc, model, case, case.rgb[qi], case.depth[qi], int(qi), bf16=True)
-                  for case in cases for qi in case.q_idx]
-        err16 = np.array([r["err"] for r in recs16])
-        ms16 = float(np.median([r["ms"] for r in recs16]))
-        rows += [recall_rows(f"F_loc ({a.variant}, bf16, heading head)", err16,
-                             np.array([r["yaw_err"] for r in recs16]), ms16),
-                 recall_rows(f"F_loc ({a.variant}, bf16, heading best rotation)", err16,
-                             np.array([r["yaw_err_corr"] for r in recs16]), ms16)]
+        recs16 = [run_floc(loc, model, case, case.rgb[qi], case.depth[qi], qi, bf16=True) for case, qi in case_of]
+        rows += floc_rows(f"F_loc ({a.variant}, bf16", recs16)
         same_cell = float(np.mean([tuple(x["pred_rc"]) == tuple(y["pred_rc"]) for x, y in zip(recs, recs16)]))
     if not a.no_baselines:
         rows += _baselines(model, cases, a.rc_queries, a.rc_res)
