@@ -153,6 +153,7 @@ class GoalMatcher:
         self._sift = cv2.SIFT_create(nfeatures=cfg.n_features, contrastThreshold=cfg.contrast_threshold)
         self._matcher = cv2.BFMatcher(cv2.NORM_L2)
         kp, self._goal_desc = self._sift.detectAndCompute(_gray(goal_rgb, cfg.upscale), None)
+        self._goal_exact = self._goal_desc is not None and _integer_valued(self._goal_desc)
         self._goal_gray = _gray(goal_rgb, 1.0).astype(np.float32)
         self._goal_uv = np.array([k.pt for k in kp], np.float64).reshape(-1, 2) / cfg.upscale
 
@@ -162,7 +163,7 @@ class GoalMatcher:
         if desc is None or self._goal_desc is None or len(kp) < 2 or len(self._goal_desc) < 2:
             return np.zeros((0, 2)), np.zeros((0, 2))
         cur_uv = np.array([k.pt for k in kp], np.float64) / self.cfg.upscale
-        if _integer_valued(desc) and _integer_valued(self._goal_desc):
+        if self._goal_exact and _integer_valued(desc):
             qi, ti = ratio_test_matches(desc, self._goal_desc, self.cfg.ratio)
         else:  # not OpenCV SIFT's integer-valued descriptors: the brute-force matcher itself
             pairs = self._matcher.knnMatch(desc, self._goal_desc, k=2)
