@@ -238,3 +238,17 @@ def test_non_integer_descriptors_use_the_brute_force_matcher():
     assert not _integer_valued(rng.random((10, 128), dtype=np.float32))
     assert not _integer_valued(np.full((2, 128), 4096.0, np.float32))  # squared distances beyond float32's integers
     assert _integer_valued(np.rint(rng.random((10, 128)) * 255).astype(np.float32))
+
+
+def test_matcher_brute_force_fallback_gives_the_same_matches(box_room):
+    from rnr_viz.scene.renderer import Renderer
+
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    r = Renderer(box_room, K)
+    m = GoalMatcher(r.render(Pose2D(2.0, 2.5, 0.0).camera_matrix(0.0)).rgb, K)
+    view = r.render(Pose2D(2.2, 2.3, 0.3).camera_matrix(0.0)).rgb
+    assert m._goal_exact
+    fast = m.match(view)
+    m._goal_exact = False  # as for descriptors that are not whole numbers: cv2.BFMatcher
+    slow = m.match(view)
+    assert len(fast[0]) >= 20 and all(np.array_equal(a, b) for a, b in zip(fast, slow))
