@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rnr_viz.conventions import MAX_EPISODE_STEPS, SUCCESS_DISTANCE
+
 THRESHOLDS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)
 
 
@@ -73,13 +75,13 @@ def run(args: tuple[str, str, bool]) -> dict:
             "spl_habitat": m["spl_habitat"], "vetoes": vetoes}
 
 
-def outcome(row: dict, threshold: float, radius: float = 1.0) -> tuple[float, float, float, float]:
+def outcome(row: dict, threshold: float, radius: float = SUCCESS_DISTANCE) -> tuple[float, float, float, float]:
     """(success_nrns, success_habitat, spl_nrns, spl_habitat) with the gate at ``threshold``."""
     for v in row["vetoes"]:
         if v["ncc"] >= threshold:
             l, p = row["geodesic_distance"], v["path_length"]
             spl = l / max(l, p) if max(l, p) > 0 else 1.0
-            s_n = float(v["euclidean"] <= radius and v["step"] < 500)
+            s_n = float(v["euclidean"] <= radius and v["step"] < MAX_EPISODE_STEPS)  # the measures' NRNS rule
             s_h = float(v["geodesic"] < radius)
             return s_n, s_h, s_n * spl, s_h * spl
     return row["success_nrns"], row["success_habitat"], row["spl_nrns"], row["spl_habitat"]
