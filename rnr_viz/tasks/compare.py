@@ -5,7 +5,8 @@
 Each run's per-episode rows (written by ``python -m rnr_viz.eval``) are restricted to the episode ids present in
 **every** run, so the rows compare the same episodes; per path type (straight / curved / overall): n, SR with its 95 %
 Wilson interval and SPL, under the NRNS and the Habitat rule, and for each run after the first the paired
-difference in SR to the first run.
+difference in SR to the first run, the discordant episodes (this run succeeds where the first fails: gained; the
+reverse: lost) and the exact two-sided sign (McNemar) test p-value on them.
 """
 
 import argparse
@@ -34,6 +35,29 @@ def common(runs: dict[str, list[EpisodeResult]]) -> dict[str, list[EpisodeResult
     return {k: sorted((r for r in rows if r.episode_id in ids), key=lambda r: r.episode_id) for k, rows in runs.items()}
 
 
+def sign_test_p(gained: int, lost: int) -> float:
+    """Exact two-sided binomial sign test on the discordant pairs: P(as extreme a split | p = 1/2); 1.0 for none."""
+    n = gained + lost
+    if n == 0:
+        return 1.0
+    k = min(gained, lost)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
+
+
+def discordant(base: list[EpisodeResult], other: list[EpisodeResult]) -> tuple[int, int]:
+    """(gained, lost) of ``other`` against ``base`` under the Habitat rule, pairing rows by episode id."""
+    b = {r.episode_id: r.success_habitat > 0.5 for r in base}
+    gained = lost = 0
+    for r in other:
+        if r.episode_id not in b:
+            continue
+        ok = r.success_habitat > 0.5
+        gained += ok and not b[r.episode_id]
+        lost += b[r.episode_id] and not ok
+    return gained, lost
+
+
 def _pct(x: float) -> str:
     return "-" if math.isnan(x) else f"{100 * x:.1f}"
 
@@ -47,6 +71,8 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
     for name, res in shared.items():
         s_all = evaluate(res)
         for group in [f"{p}_overall" for p in PATH_TYPES] + ["overall"]:
+            ptype = group.replace("_overall", "")
+            in_group = [r for r in res if group == "overall" or r.path_type == ptype]
             s = s_all[group]
             row = {"agent": name, "episodes": group.replace("_overall", ""), "n": int(s["n"])}
             for rule in ("nrns", "habitat"):
@@ -55,6 +81,9 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
                 row[f"SPL {rule}"] = _pct(s[f"spl_{rule}"])
             d = s["sr_habitat"] - base[group]["sr_habitat"]
             row[f"dSR habitat vs {base_name}"] = "-" if name == base_name else f"{100 * d:+.1f}"
+            g, l = discordant(shared[base_name], in_group)
+            row["gained / lost"] = "-" if name == base_name else f"{g} / {l}"
+            row["sign test p"] = "-" if name == base_name else f"{sign_test_p(g, l):.3f}"
             rows.append(row)
     return format_table(rows)
 

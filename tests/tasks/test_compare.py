@@ -1,12 +1,13 @@
 """Agent comparison on shared episodes: intersection, per-path-type SR and the paired difference."""
 
 import json
+import math
 from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 
-from rnr_viz.tasks.compare import common, comparison_table, main
+from rnr_viz.tasks.compare import common, comparison_table, discordant, main, sign_test_p
 from rnr_viz.tasks.runner import EpisodeResult
 
 
@@ -38,3 +39,21 @@ def test_common_and_table(tmp_path: Path) -> None:
         common({"a": a[:1], "b": b[1:]})
     with pytest.raises(SystemExit):
         main(["nonsense"])
+
+
+def test_sign_test_exact() -> None:
+    assert sign_test_p(0, 0) == 1.0
+    assert sign_test_p(3, 3) == 1.0
+    assert sign_test_p(5, 0) == pytest.approx(2 / 32)  # both tails of Binomial(5, 1/2) at the extremes
+    assert sign_test_p(10, 3) == pytest.approx(2 * sum(math.comb(13, i) for i in range(4)) / 2 ** 13)
+    assert sign_test_p(10, 3) == pytest.approx(756 / 8192)  # (1 + 13 + 78 + 286) * 2 / 2^13
+    assert sign_test_p(1, 9) == sign_test_p(9, 1)
+
+
+def test_discordant_pairs_by_id() -> None:
+    base = [_row("e1", "curved", 1), _row("e2", "curved", 0), _row("e3", "curved", 0), _row("e4", "curved", 1)]
+    other = [_row("e4", "curved", 0), _row("e3", "curved", 1), _row("e2", "curved", 1), _row("e9", "curved", 1)]
+    assert discordant(base, other) == (2, 1)  # e2, e3 gained; e4 lost; e9 unpaired
+    table = comparison_table({"base": base, "other": other})
+    curved = next(l for l in table.splitlines() if l.startswith("| other ") and "| curved " in l)
+    assert "| 2 / 1 " in curved and f"| {sign_test_p(2, 1):.3f} " in curved
