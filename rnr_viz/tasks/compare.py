@@ -74,7 +74,7 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
             ptype = group.replace("_overall", "")
             in_group = [r for r in res if group == "overall" or r.path_type == ptype]
             s = s_all[group]
-            row = {"agent": name, "episodes": group.replace("_overall", ""), "n": int(s["n"])}
+            row = {"agent": name, "episodes": ptype, "n": int(s["n"])}
             for rule in ("nrns", "habitat"):
                 row[f"SR {rule} [95% CI]"] = (f"{_pct(s[f'sr_{rule}'])} [{_pct(s[f'sr_{rule}_lo'])}, "
                                               f"{_pct(s[f'sr_{rule}_hi'])}]")
