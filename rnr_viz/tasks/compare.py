@@ -45,6 +45,11 @@ def sign_test_p(gained: int, lost: int) -> float:
     return min(1.0, 2 * tail)
 
 
+def format_p(p: float) -> str:
+    """A p-value for a table: three decimals, or two significant figures below 0.001 (never a bare "0.000")."""
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.2g}"
+
+
 def discordant(base: list[EpisodeResult], other: list[EpisodeResult]) -> tuple[int, int]:
     """(gained, lost) of ``other`` against ``base`` under the Habitat rule, pairing rows by episode id."""
     b = {r.episode_id: r.success_habitat > 0.5 for r in base}
@@ -83,7 +88,7 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
             row[f"dSR habitat vs {base_name}"] = "-" if name == base_name else f"{100 * d:+.1f}"
             g, l = discordant(shared[base_name], in_group)
             row["gained / lost"] = "-" if name == base_name else f"{g} / {l}"
-            row["sign test p"] = "-" if name == base_name else f"{sign_test_p(g, l):.3f}"
+            row["sign test p"] = "-" if name == base_name else format_p(sign_test_p(g, l))
             rows.append(row)
     return format_table(rows)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rnr_viz.tasks.compare import common, comparison_table, discordant, main, sign_test_p
+from rnr_viz.tasks.compare import common, comparison_table, discordant, format_p, main, sign_test_p
 from rnr_viz.tasks.runner import EpisodeResult
 
 
@@ -56,4 +56,12 @@ def test_discordant_pairs_by_id() -> None:
     assert discordant(base, other) == (2, 1)  # e2, e3 gained; e4 lost; e9 unpaired
     table = comparison_table({"base": base, "other": other})
     curved = next(l for l in table.splitlines() if l.startswith("| other ") and "| curved " in l)
-    assert "| 2 / 1 " in curved and f"| {sign_test_p(2, 1):.3f} " in curved
+    assert "| 2 / 1 " in curved and f"| {format_p(sign_test_p(2, 1))} " in curved
+
+
+def test_format_p_never_prints_zero() -> None:
+    assert format_p(1.0) == "1.000"
+    assert format_p(0.0289) == "0.029"
+    assert format_p(0.001) == "0.001"
+    assert format_p(0.000256) == "0.00026"
+    assert format_p(sign_test_p(53, 21)) == "0.00026"
