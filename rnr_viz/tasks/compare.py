@@ -68,7 +68,8 @@ def _pct(x: float) -> str:
 
 
 def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
-    """One row per (run, path type): SR [95 % CI] / SPL for both rules, and the SR difference to the first run."""
+    """One row per (run, path type with episodes): SR [95 % CI] / SPL for both rules, the SR difference to the first
+    run, and the paired gained / lost episodes with the sign test."""
     shared = common(runs)
     base_name = next(iter(shared))
     base = evaluate(shared[base_name])
@@ -79,6 +80,8 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
             ptype = group.replace("_overall", "")
             in_group = [r for r in res if group == "overall" or r.path_type == ptype]
             s = s_all[group]
+            if s["n"] == 0:  # e.g. runs of curved episodes only: no empty straight rows of NaNs
+                continue
             row = {"agent": name, "episodes": ptype, "n": int(s["n"])}
             for rule in ("nrns", "habitat"):
                 row[f"SR {rule} [95% CI]"] = (f"{_pct(s[f'sr_{rule}'])} [{_pct(s[f'sr_{rule}_lo'])}, "

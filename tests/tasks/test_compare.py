@@ -65,3 +65,11 @@ def test_format_p_never_prints_zero() -> None:
     assert format_p(0.001) == "0.001"
     assert format_p(0.000256) == "0.00026"
     assert format_p(sign_test_p(53, 21)) == "0.00026"
+
+
+def test_groups_without_episodes_are_left_out() -> None:
+    base = [_row("e1", "curved", 1), _row("e2", "curved", 0)]
+    other = [_row("e1", "curved", 0), _row("e2", "curved", 1)]
+    table = comparison_table({"base": base, "other": other})
+    assert "straight" not in table and "nan" not in table
+    assert sum("| curved " in l for l in table.splitlines()) == 2
