@@ -1,6 +1,9 @@
 """Side-by-side comparison of evaluated agents on the episodes they share (the paper's ablation / baseline table).
 
-``python -m rnr_viz.tasks.compare NAME=PATH.episodes.jsonl [NAME=PATH ...] [--out FILE.md]``
+``python -m rnr_viz.tasks.compare NAME=PATH.episodes.jsonl[,PATH ...] [NAME=PATH ...] [--out FILE.md]``
+
+A run may be given as several comma-separated files (e.g. an ablation run in two halves by ``--ids-file``): their
+rows are merged, the last file winning for an episode id present in more than one.
 
 Each run's per-episode rows (written by ``python -m rnr_viz.eval``) are restricted to the episode ids present in
 **every** run, so the rows compare the same episodes; per path type (straight / curved / overall): n, SR with its 95 %
@@ -17,13 +20,13 @@ from rnr_viz.tasks.episodes import PATH_TYPES
 from rnr_viz.tasks.runner import EpisodeResult, evaluate, format_table
 
 
-def load_rows(path: Path) -> list[EpisodeResult]:
-    """Rows of one run (last row wins per episode id)."""
+def load_rows(*paths: Path) -> list[EpisodeResult]:
+    """Rows of one run, from one or more per-episode JSONL files (last row wins per episode id, files in order)."""
     from rnr_viz.eval import read_results_jsonl
 
-    rows = {r.episode_id: r for r in read_results_jsonl(Path(path))}
+    rows = {r.episode_id: r for path in paths for r in read_results_jsonl(Path(path))}
     if not rows:
-        raise ValueError(f"no episode rows in {path}")
+        raise ValueError(f"no episode rows in {', '.join(map(str, paths))}")
     return list(rows.values())
 
 
@@ -98,17 +101,20 @@ def comparison_table(runs: dict[str, list[EpisodeResult]]) -> str:
 
 def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.tasks.compare", description=__doc__.splitlines()[0])
-    ap.add_argument("runs", nargs="+", help="NAME=PATH of a per-episode JSONL (the first is the reference)")
+    ap.add_argument("runs", nargs="+", help="NAME=PATH[,PATH...] of per-episode JSONL files, merged per name "
+                                            "(the first name is the reference)")
     ap.add_argument("--out", type=Path, default=None, help="also write the table (Markdown) here")
     a = ap.parse_args(argv)
     runs: dict[str, list[EpisodeResult]] = {}
     for spec in a.runs:
         if "=" not in spec:
             raise SystemExit(f"error: expected NAME=PATH, got {spec!r}")
-        name, path = spec.split("=", 1)
-        if not Path(path).is_file():
-            raise SystemExit(f"error: {path} not found")
-        runs[name] = load_rows(Path(path))
+        name, paths = spec.split("=", 1)
+        files = [Path(p) for p in paths.split(",") if p]
+        missing = [str(p) for p in files if not p.is_file()]
+        if not files or missing:
+            raise SystemExit(f"error: {', '.join(missing) or repr(spec)}: not found")
+        runs[name] = load_rows(*files)
     table = comparison_table(runs)
     print(table)
     if a.out is not None:

@@ -73,3 +73,16 @@ def test_groups_without_episodes_are_left_out() -> None:
     table = comparison_table({"base": base, "other": other})
     assert "straight" not in table and "nan" not in table
     assert sum("| curved " in l for l in table.splitlines()) == 2
+
+
+def test_a_run_in_several_files_is_merged(tmp_path: Path) -> None:
+    base = [_row("e1", "straight", 1), _row("e2", "curved", 1), _row("e3", "curved", 0)]
+    half1 = _write(tmp_path / "h1.jsonl", [_row("e1", "straight", 0), _row("e2", "curved", 0)])
+    half2 = _write(tmp_path / "h2.jsonl", [_row("e2", "curved", 1), _row("e3", "curved", 1)])  # e2 again: wins
+    pb = _write(tmp_path / "base.jsonl", base)
+    table = main([f"base={pb}", f"halves={half1},{half2}"])
+    overall = next(l for l in table.splitlines() if l.startswith("| halves ") and "| overall " in l)
+    assert "| 3 " in overall and "66.7 [" in overall  # e1 failed, e2 (second file) and e3 succeeded
+    assert "| 1 / 1 " in overall  # e3 gained, e1 lost
+    with pytest.raises(SystemExit, match="nope.jsonl"):
+        main([f"base={pb}", f"halves={half1},{tmp_path / 'nope.jsonl'}"])
