@@ -28,7 +28,8 @@ from rnr_viz.benchmarks._locbench import FIG_DIR, ate
 from rnr_viz.benchmarks.common import format_table, git_sha, save_results
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
-from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig
+from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig, motion_class
+from rnr_viz.scene.noise import odometry_bias
 from rnr_viz.scene.types import Action
 
 
@@ -93,8 +94,21 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
             "ms": ms, "skipped": skipped}
 
 
-LATER_OPTIONS: dict[str, object] = {"trim": 0.0}
+LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
+
+
+def oracle_calibrated(raw: np.ndarray, bias: dict[str, np.ndarray]) -> np.ndarray:
+    """(L, 3) composed odometry with each reported step's mean error (``odometry_bias``, by the step's
+    :func:`motion_class`) taken off: what an odometry calibrated offline against the noise model would report."""
+    out, pose = [raw[0].copy()], Pose2D(*raw[0])
+    for t in range(1, len(raw)):
+        rep = np.asarray(Pose2D(*raw[t]).relative_to(Pose2D(*raw[t - 1])).to_odometry())
+        m = motion_class(tuple(rep))
+        step = rep - bias[m] if m is not None else rep
+        pose = pose.compose(Pose2D.from_odometry(*(float(v) for v in step)))
+        out.append(pose.as_array())
+    return np.stack(out)
 
 
 def _config_key(tcfg: dict, ae_path: str, steps: int, seed: int, split: str = "test") -> str:
@@ -175,6 +189,10 @@ def main(argv: list[str] | None = None) -> dict:
                     help="keep the odometry pose unless the loss falls by this fraction")
     ap.add_argument("--trim", type=float, default=TrackerConfig.trim,
                     help="share of the highest-residual pixels left out of the loss (trimmed L1)")
+    ap.add_argument("--self-calibrate", action=argparse.BooleanOptionalAction, default=TrackerConfig.self_calibrate,
+                    help="learn the odometry's per-motion bias online from F_track's corrections")
+    ap.add_argument("--calib-prior-steps", type=float, default=TrackerConfig.calib_prior_steps,
+                    help="shrinkage of the learned odometry bias (pseudo-steps at zero)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -190,7 +208,8 @@ def main(argv: list[str] | None = None) -> dict:
     tcfg = asdict(TrackerConfig(pixels=a.pixels, iterations=a.iterations, lr=a.lr, yaw_scale=a.yaw_scale,
                                       observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
                                       w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
-                                      min_gain=a.min_gain, trim=a.trim))
+                                      min_gain=a.min_gain, trim=a.trim, self_calibrate=a.self_calibrate,
+                                      calib_prior_steps=a.calib_prior_steps))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene
@@ -209,8 +228,12 @@ def main(argv: list[str] | None = None) -> dict:
                 save_part(parts, key, r)
             print(f"tracking: {len(res)}/{len(jobs)} trajectories ({time.perf_counter() - t0:.0f} s)", flush=True)
     res.sort(key=lambda r: r["idx"])
+    bias = odometry_bias()
+    for r in res:
+        r["oracle"] = oracle_calibrated(r["raw"], bias)
     rows = []
-    for name, key in (("raw odometry", "raw"), ("F_track + mapping", "est")):
+    for name, key in (("raw odometry", "raw"), ("odometry - noise-model mean (oracle calibration)", "oracle"),
+                      ("F_track + mapping", "est")):
         m = [ate(r[key], r["gt"]) for r in res]
         row = {"method": name, "trajectories": len(res), "steps": a.steps,
                **{k: float(np.mean([x[k] for x in m])) for k in m[0]}}

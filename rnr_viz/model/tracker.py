@@ -66,6 +66,11 @@ class TrackerConfig:
     """Keep the odometry pose unless the lowest loss is below (1 - min_gain) * the odometry pose's loss."""
     trim: float = 0.0
     """Share of the sampled pixels with the largest residuals left out of the loss at each iterate (trimmed L1)."""
+    self_calibrate: bool = False
+    """Learn the odometry's systematic error per motion (forward / turn left / turn right) online from F_track's own
+    corrections and add it to each new odometry step before tracking (:class:`OdometryCalibrator`)."""
+    calib_prior_steps: float = 5.0
+    """Shrinkage of the learned bias towards zero: ``bias = sum(corrections) / (n + calib_prior_steps)``."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -227,6 +232,62 @@ class Tracker:
         return pose.numpy().astype(np.float64), loss, info
 
 
+MOTIONS = ("forward", "left", "right")
+"""Motion classes of :class:`OdometryCalibrator`, told apart by the reported step itself."""
+
+
+def motion_class(odometry: tuple[float, float, float], turn_deg: float = 5.0, min_forward: float = 0.05) -> str | None:
+    """``left`` / ``right`` for a reported turn of more than ``turn_deg``, ``forward`` for a straight step of more than
+    ``min_forward`` metres, else None (e.g. a blocked step)."""
+    forward, _left, dyaw = odometry
+    if dyaw > math.radians(turn_deg):
+        return "left"
+    if dyaw < -math.radians(turn_deg):
+        return "right"
+    return "forward" if forward > min_forward else None
+
+
+class OdometryCalibrator:
+    """Online estimate of the odometry's systematic error per motion class, from F_track's corrections.
+
+    A wheel odometry's error has a fixed part per motion (the ANS sensor model's mixture means: about 2 cm of
+    sideways motion reported on every turn, 0.2 deg on left turns) that integrates into most of the raw drift. After
+    each tracked step the correction ``c = step(tracked) - reported`` (agent frame of the previous pose: forward m,
+    left m, dyaw rad; clipped to ``clip``) is added to its class; the estimate is ``sum(c) / (n + prior_steps)`` and
+    :meth:`correct` adds it to the next reported step of that class. Steps whose tracking was skipped teach nothing.
+    """
+
+    def __init__(self, prior_steps: float = 5.0, clip: tuple[float, float, float] = (0.05, 0.05, math.radians(3.0))
+                 ) -> None:
+        self.prior_steps, self.clip = float(prior_steps), np.asarray(clip, dtype=np.float64)
+        self.sums = {m: np.zeros(3) for m in MOTIONS}
+        self.counts = {m: 0 for m in MOTIONS}
+
+    def bias(self, motion: str) -> Float[np.ndarray, "3"]:
+        """The current estimate (forward m, left m, dyaw rad) to add to a reported step of ``motion``."""
+        n = self.counts[motion] + self.prior_steps
+        return self.sums[motion] / n if n > 0 else np.zeros(3)
+
+    def correct(self, odometry: tuple[float, float, float]) -> tuple[float, float, float]:
+        """The reported step plus its class's learned correction (unchanged for an unclassified step)."""
+        m = motion_class(odometry)
+        if m is None:
+            return tuple(float(v) for v in odometry)
+        b = self.bias(m)
+        return float(odometry[0] + b[0]), float(odometry[1] + b[1]), float(odometry[2] + b[2])
+
+    def update(self, odometry: tuple[float, float, float], previous: Pose2D, tracked: Pose2D) -> None:
+        """Learn from one tracked step: ``previous`` and ``tracked`` are the map-frame poses before and after it."""
+        m = motion_class(odometry)
+        if m is None:
+            return
+        step = np.asarray(tracked.relative_to(previous).to_odometry(), dtype=np.float64)
+        c = step - np.asarray(odometry, dtype=np.float64)
+        c[2] = wrap_angle(float(c[2]))
+        self.sums[m] += np.clip(c, -self.clip, self.clip)
+        self.counts[m] += 1
+
+
 class TrackedMapper:
     """The mapping loop with tracking: odometry composition -> F_track -> F_map at the tracked pose.
 
@@ -238,6 +299,11 @@ class TrackedMapper:
         self.pose = Pose2D.identity()
         self.steps = 0
         self.last_info: TrackInfo | None = None
+        self.calibrator = self._new_calibrator()
+
+    def _new_calibrator(self) -> "OdometryCalibrator | None":
+        t = self.tracker
+        return OdometryCalibrator(t.cfg.calib_prior_steps) if t is not None and t.cfg.self_calibrate else None
 
     def _integrate(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         rgb_t = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).permute(2, 0, 1).contiguous()
@@ -249,16 +315,21 @@ class TrackedMapper:
     def reset(self, rgb: np.ndarray, depth: np.ndarray) -> Pose2D:
         """Start a new map with this frame at the origin (no tracking)."""
         self.state, self.pose, self.steps = self.model.new_map(), Pose2D.identity(), 0
+        self.calibrator = self._new_calibrator()
         self._integrate(rgb, depth)
         return self.pose
 
     def step(self, rgb: np.ndarray, depth: np.ndarray, odometry: tuple[float, float, float]) -> Pose2D:
         """Compose the odometry, track (unless skipped), register the frame; returns the map-frame pose."""
-        guess = self.pose.compose(Pose2D.from_odometry(*odometry))
+        previous = self.pose
+        step = self.calibrator.correct(odometry) if self.calibrator is not None else odometry
+        guess = previous.compose(Pose2D.from_odometry(*step))
         self.pose, self.last_info = guess, None
         if self.tracker is not None:
             p, _, self.last_info = self.tracker.track(self.state, rgb, depth, guess.as_array())
             self.pose = Pose2D(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
+            if self.calibrator is not None and not self.last_info.skipped:
+                self.calibrator.update(odometry, previous, self.pose)
         self._integrate(rgb, depth)
         self.steps += 1
         return self.pose

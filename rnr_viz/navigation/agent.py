@@ -27,6 +27,7 @@ from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gray_image
 from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
                                            select_node)
+from rnr_viz.model.tracker import OdometryCalibrator
 from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
 from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
                                          goal_in_map, goal_yaw_in_map)
@@ -161,6 +162,10 @@ class NavAgentConfig:
     """Aligned with the path but the forward step looks blocked this many times in a row: step forward anyway."""
     window_margin: float = 1.5
     """Planning window margin around the touched cells, metres."""
+    self_calibrate_odometry: bool = False
+    """With a tracker: learn the odometry's per-motion bias online from F_track's corrections and add it to each
+    reported step before tracking (``rnr_viz.model.tracker.OdometryCalibrator``; tracking benchmark
+    ``--self-calibrate``)."""
     seed: int = 0
     """Seed of the recovery turns' direction choices."""
 
@@ -226,6 +231,8 @@ class RNRNavAgent:
         key = episode.episode_id.encode() if episode is not None else b""
         self.rng = np.random.default_rng([self.cfg.seed, *key])
         self.pose = Pose2D.identity()
+        self.calibrator = (OdometryCalibrator() if self.cfg.self_calibrate_odometry and self.tracker is not None
+                           else None)
         self.t = 0
         self.last_action: Action | None = None
         self.queue: list[Action] = [Action.TURN_LEFT] * self.cfg.spin_steps
@@ -268,9 +275,13 @@ class RNRNavAgent:
     def _update_pose(self, obs: Observation, tm: dict) -> None:
         t0 = time.perf_counter()
         if self.t > 0:
-            prior = self.pose.compose(Pose2D.from_odometry(*obs.odometry))
+            previous = self.pose
+            step = self.calibrator.correct(obs.odometry) if self.calibrator is not None else obs.odometry
+            prior = previous.compose(Pose2D.from_odometry(*step))
             if self.tracker is not None:
                 prior = self.tracker.track(self.map_state, prior, obs.rgb, obs.depth)
+                if self.calibrator is not None and not getattr(self.tracker, "last_skipped", False):
+                    self.calibrator.update(obs.odometry, previous, prior)
             self.pose = prior
         if self.last_action == Action.MOVE_FORWARD and obs.collided:
             self.collisions += 1

@@ -46,11 +46,15 @@ class TrackerAdapter:
 
     def __init__(self, tracker) -> None:
         self.tracker = tracker
+        self.last_skipped = True
+        """Whether the last call kept the prior without tracking (empty map or too little coverage)."""
 
     def track(self, state: MapState, prior: Pose2D, rgb: np.ndarray, depth: np.ndarray) -> Pose2D:
+        self.last_skipped = True
         if not bool((state.counts > 0).any()):
             return prior
-        pose, _loss, _info = self.tracker.track(state, rgb, depth, prior.as_array())
+        pose, _loss, info = self.tracker.track(state, rgb, depth, prior.as_array())
+        self.last_skipped = bool(info.skipped)
         return Pose2D(float(pose[0]), float(pose[1]), float(pose[2]))
 
 

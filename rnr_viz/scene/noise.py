@@ -157,3 +157,16 @@ class OdometryNoise:
             return forward, left, dyaw
         dx, dy, dtheta = self.models[action].sample(self.rng) * self.level
         return forward + float(dx), left + float(dy), dyaw + math.radians(float(dtheta))
+
+
+def odometry_bias(models: dict[str, GaussianMixture3] | None = None, level: float = 1.0
+                  ) -> dict[str, Float[np.ndarray, "3"]]:
+    """The odometry's mean error per motion (``forward``, ``left``, ``right``): the sensor mixtures' means times
+    ``level``, as (forward m, left m, dyaw rad) added to the true step. An oracle calibration subtracts it."""
+    models = models if models is not None else load_noise_models()
+    out = {}
+    for motion, key in (("forward", "fwd"), ("left", "left"), ("right", "right")):
+        g = models[f"sensor_noise_{key}"]
+        m = (np.asarray(g.weights)[:, None] * np.asarray(g.means)).sum(0) * level
+        out[motion] = np.array([m[0], m[1], math.radians(m[2])])
+    return out

@@ -10,7 +10,7 @@ from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
 from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
 from rnr_viz.model.decoder import camera_rays_map
 from rnr_viz.model.rnr_map import RNRMap
-from rnr_viz.model.tracker import TrackedMapper, Tracker, TrackerConfig
+from rnr_viz.model.tracker import OdometryCalibrator, TrackedMapper, Tracker, TrackerConfig, motion_class
 from rnr_viz.scene.renderer import Renderer
 
 K = Intrinsics.from_hfov(32, 32)
@@ -176,3 +176,59 @@ def test_trimmed_loss_drops_the_worst_pixels_only():
     assert math.isclose(float(trimmed.detach()), (0.1 + (0.2 + 0.05) + 0.1) / 3, rel_tol=1e-6)
     (g,) = torch.autograd.grad(trimmed, [rgb])
     assert float(g[3].abs().sum()) == 0.0 and bool((g[:3] != 0).all())
+
+
+def test_motion_class_from_the_reported_step():
+    assert motion_class((0.25, 0.0, 0.0)) == "forward"
+    assert motion_class((0.0, 0.02, math.radians(10))) == "left"
+    assert motion_class((0.0, -0.02, math.radians(-10))) == "right"
+    assert motion_class((0.01, 0.0, 0.0)) is None  # blocked step
+    assert motion_class((0.0, 0.0, 0.0)) is None
+
+
+def test_odometry_calibrator_learns_a_planted_bias_per_motion():
+    rng = np.random.default_rng(0)
+    bias = {"forward": np.array([0.004, -0.002, 0.0]), "left": np.array([0.002, 0.02, math.radians(0.2)]),
+            "right": np.array([0.002, -0.02, 0.0])}
+    nominal = {"forward": (0.25, 0.0, 0.0), "left": (0.0, 0.0, math.radians(10)), "right": (0.0, 0.0, math.radians(-10))}
+    cal = OdometryCalibrator(prior_steps=5.0)
+    pose, n = Pose2D(1.0, -2.0, 0.7), 95
+    for i in range(3 * n):
+        m = ("forward", "left", "right")[i % 3]
+        true = np.asarray(nominal[m]) + rng.normal(0, [0.003, 0.003, 0.003])
+        reported = tuple(true + bias[m])
+        nxt = pose.compose(Pose2D.from_odometry(*true))
+        cal.update(reported, pose, nxt)  # a perfect tracker: the tracked pose is the true one
+        pose = nxt
+    for m in ("forward", "left", "right"):
+        assert cal.counts[m] == n
+        np.testing.assert_allclose(cal.bias(m), -bias[m] * n / (n + 5.0), atol=1e-3)
+    fixed = cal.correct((0.0, 0.05, math.radians(10.2)))
+    np.testing.assert_allclose(fixed, np.array([0.0, 0.05, math.radians(10.2)]) + cal.bias("left"))
+    assert cal.correct((0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)  # unclassified: unchanged
+
+
+def test_odometry_calibrator_clips_outlier_corrections_and_starts_at_zero():
+    cal = OdometryCalibrator(prior_steps=0.0, clip=(0.05, 0.05, math.radians(3)))
+    np.testing.assert_array_equal(cal.bias("left"), np.zeros(3))
+    assert cal.correct((0.25, 0.0, 0.0)) == (0.25, 0.0, 0.0)  # nothing learned yet: no correction (prior 0, n 0)
+    p0 = Pose2D.identity()
+    cal.update((0.25, 0.0, 0.0), p0, p0.compose(Pose2D.from_odometry(1.25, 0.0, 0.0)))  # a 1 m jump: a wrong minimum
+    np.testing.assert_allclose(cal.bias("forward"), [0.05, 0.0, 0.0])
+
+
+def test_self_calibrating_mapper_only_learns_from_tracked_steps(box_room):
+    torch.manual_seed(0)
+    model = RNRMap(RNRMapConfig(decoder=DecoderConfig(width=16, layers=2, samples=8))).eval()
+    r = Renderer(box_room, K)
+    start = Pose2D(2.0, 2.0, 0.3)
+    poses = [start, start.compose(Pose2D.from_odometry(0.25, 0.0, 0.0))]
+    obs = [r.render(p.camera_matrix(box_room.floor_y)) for p in poses]
+    mapper = TrackedMapper(model, Tracker(model, TrackerConfig(pixels=50, iterations=2, self_calibrate=True)))
+    mapper.reset(obs[0].rgb, obs[0].depth)
+    assert mapper.calibrator is not None and mapper.calibrator.counts["forward"] == 0
+    mapper.step(obs[1].rgb, obs[1].depth, poses[1].relative_to(poses[0]).to_odometry())
+    assert mapper.calibrator.counts["forward"] == int(not mapper.last_info.skipped) == 1
+    mapper.reset(obs[0].rgb, obs[0].depth)  # a new map forgets the calibration
+    assert mapper.calibrator.counts["forward"] == 0
+    assert TrackedMapper(model, Tracker(model, TrackerConfig())).calibrator is None  # off by default

@@ -402,3 +402,43 @@ def test_weak_estimates_need_the_strict_threshold_by_default(setup):
     agent.matcher, agent.aligner = _FifteenInliers(), None
     agent.latent_peak = (np.array([0.0, -2.0]), 0.0, 0.5, 0)
     assert not agent._match(obs).ok and agent.matcher.asked == [None]
+
+
+class _TruthTracker:
+    """A perfect F_track stand-in (test-only, privileged): the simulator's true pose in the map frame."""
+
+    def __init__(self, sim, start: Pose2D) -> None:
+        self.sim, self.start, self.last_skipped = sim, start, False
+
+    def track(self, state, prior, rgb, depth) -> Pose2D:
+        return self.sim.pose.relative_to(self.start)
+
+
+@pytest.mark.parametrize("calibrate", [True, False])
+def test_self_calibrating_agent_learns_the_odometry_bias(setup, calibrate):
+    from rnr_viz.scene.boxroom import make_box_room
+    from rnr_viz.scene.noise import odometry_bias
+    from rnr_viz.scene.simulator import SimConfig, Simulator
+
+    _, ep, model = setup
+    sim = Simulator(make_box_room(), SimConfig(odometry_noise=True, seed=3))
+    obs = sim.reset(ep.start)
+    tracker = _TruthTracker(sim, sim.pose)
+    from rnr_viz.navigation.last_mile import LastMileConfig
+
+    cfg = NavAgentConfig(spin_steps=24, direct_align=False, self_calibrate_odometry=calibrate,
+                         last_mile=LastMileConfig(min_matches=10**6))  # never stop: keep turning
+    agent = RNRNavAgent(model, cfg, tracker=tracker)
+    agent.reset(ep, obs.rgb, obs.depth)
+    for _ in range(25):  # the look-around: left turns
+        action = agent.act(obs)
+        assert action == Action.TURN_LEFT or agent.t == 25
+        obs = sim.step(action)
+    agent.act(obs)
+    if not calibrate:
+        assert agent.calibrator is None
+        return
+    n = agent.calibrator.counts["left"]
+    assert n >= 20
+    # a perfect tracker's corrections undo the sensor model's mean error on left turns (~2 cm sideways, 0.2 deg)
+    np.testing.assert_allclose(agent.calibrator.bias("left"), -odometry_bias()["left"] * n / (n + 5.0), atol=2e-3)
