@@ -165,7 +165,7 @@ class NavAgentConfig:
     self_calibrate_odometry: bool = False
     """With a tracker: learn the odometry's per-motion bias online from F_track's corrections and add it to each
     reported step before tracking (``rnr_viz.model.tracker.OdometryCalibrator``; tracking benchmark
-    ``--self-calibrate``)."""
+    ``--self-calibrate``: worse there than without, 0.420 against 0.342 m ATE; not yet run in navigation)."""
     seed: int = 0
     """Seed of the recovery turns' direction choices."""
 
