@@ -15,17 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from rnr_viz.benchmarks._locbench import ate
-from rnr_viz.benchmarks.tracking import load_part, oracle_calibrated
-from rnr_viz.geometry.transforms import Pose2D, wrap_angle
+from rnr_viz.benchmarks.tracking import load_part, oracle_calibrated, relative_steps
+from rnr_viz.geometry.transforms import wrap_angle
 from rnr_viz.model.tracker import MOTIONS, motion_class
 from rnr_viz.scene.noise import odometry_bias
 
 UNITS = np.array([100.0, 100.0, 180.0 / math.pi])  # m, m, rad -> cm, cm, deg
-
-
-def step(poses: np.ndarray, t: int) -> np.ndarray:
-    """(forward m, left m, dyaw rad) from pose t - 1 to pose t."""
-    return np.asarray(Pose2D(*map(float, poses[t])).relative_to(Pose2D(*map(float, poses[t - 1]))).to_odometry())
 
 
 def main() -> None:
@@ -36,8 +31,7 @@ def main() -> None:
     bias = odometry_bias()
     for f in sorted((parts / key).glob("traj_*.npz")):
         d = load_part(parts, key, int(f.stem[5:]))
-        for t in range(1, len(d["gt"])):
-            rep, true, est = step(d["raw"], t), step(d["gt"], t), step(d["est"], t)
+        for rep, true, est in zip(relative_steps(d["raw"]), relative_steps(d["gt"]), relative_steps(d["est"])):
             m = motion_class(tuple(rep))
             if m is None:
                 continue

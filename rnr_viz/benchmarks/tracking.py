@@ -98,12 +98,17 @@ LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 
 
+def relative_steps(poses: np.ndarray) -> np.ndarray:
+    """(L, 3) map-frame poses -> (L - 1, 3) steps (forward m, left m, dyaw rad) in each previous pose's frame."""
+    ps = [Pose2D(*map(float, p)) for p in poses]
+    return np.array([b.relative_to(a).to_odometry() for a, b in zip(ps[:-1], ps[1:])]).reshape(-1, 3)
+
+
 def oracle_calibrated(raw: np.ndarray, bias: dict[str, np.ndarray]) -> np.ndarray:
     """(L, 3) composed odometry with each reported step's mean error (``odometry_bias``, by the step's
     :func:`motion_class`) taken off: what an odometry calibrated offline against the noise model would report."""
     out, pose = [raw[0].copy()], Pose2D(*raw[0])
-    for t in range(1, len(raw)):
-        rep = np.asarray(Pose2D(*raw[t]).relative_to(Pose2D(*raw[t - 1])).to_odometry())
+    for rep in relative_steps(raw):
         m = motion_class(tuple(rep))
         step = rep - bias[m] if m is not None else rep
         pose = pose.compose(Pose2D.from_odometry(*(float(v) for v in step)))

@@ -166,7 +166,6 @@ def odometry_bias(models: dict[str, GaussianMixture3] | None = None, level: floa
     models = models if models is not None else load_noise_models()
     out = {}
     for motion, key in (("forward", "fwd"), ("left", "left"), ("right", "right")):
-        g = models[f"sensor_noise_{key}"]
-        m = (np.asarray(g.weights)[:, None] * np.asarray(g.means)).sum(0) * level
+        m = models[f"sensor_noise_{key}"].mean * level
         out[motion] = np.array([m[0], m[1], math.radians(m[2])])
     return out
