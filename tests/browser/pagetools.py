@@ -61,6 +61,17 @@ def poll(predicate: Callable[[], bool], timeout_s: float = 10.0, interval_s: flo
     return bool(predicate())
 
 
+def restarted_at_step0(app) -> Callable[[], bool]:
+    """A ``poll`` predicate: the app's running episode has its step-0 record. Read under the state lock, because a
+    restart (``Session.start``) makes the new recording before it appends that record."""
+
+    def check() -> bool:
+        with app.state.lock:
+            return app.state.session.last is not None and app.state.step == 0
+
+    return check
+
+
 def gui_input(page: Page, label: str) -> Locator:
     """The ``<input>`` in the GUI row whose label reads ``label`` (Mantine text inputs lack a ``for`` link)."""
     row = page.locator("label", has_text=re.compile(f"^{re.escape(label)}$"))

@@ -16,7 +16,8 @@ from rnr_viz.viewer.panels.images import HEATMAP_LABEL, PCA_LABEL, PLAN_LABEL
 
 from rnr_viz.viewer import scene_nodes
 
-from pagetools import ARTIFACTS, HIDE_NOTIFICATIONS, VIEWPORT, choose, gui_input, poll, wait_connected, wait_rendered
+from pagetools import (ARTIFACTS, HIDE_NOTIFICATIONS, VIEWPORT, choose, gui_input, poll, restarted_at_step0, wait_connected,
+                       wait_rendered)
 
 pytestmark = pytest.mark.browser
 STEPS = 40
@@ -104,7 +105,7 @@ def test_ablation_switches_in_the_page_pick_the_variants(real_page: Page, real_v
     latent.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr_no_latent", timeout_s=30.0)
     # the restarted episode (agent name first, then its first record)
-    assert poll(lambda: real_viewer.state.session.last is not None and real_viewer.state.step == 0, timeout_s=30.0)
+    assert poll(restarted_at_step0(real_viewer), timeout_s=30.0)
     expect(latent).not_to_be_checked(timeout=10_000)
     latent.click()
     assert poll(lambda: real_viewer.state.session.agent_name == "rnr", timeout_s=30.0)
@@ -126,7 +127,7 @@ def test_scene_picker_in_the_page_loads_another_scene(real_page: Page, real_view
     name0 = real_viewer.state.scene.name
     choose(page, "Scene", "shipped/apartment_b")
     assert poll(lambda: real_viewer.state.scene.name != name0, timeout_s=60.0)
-    assert poll(lambda: real_viewer.state.session.recording is not None and real_viewer.state.step == 0)
+    assert poll(restarted_at_step0(real_viewer), timeout_s=30.0)
     wait_rendered(page, scene_nodes.MESH, timeout_ms=60_000)
     choose(page, "Scene", "shipped/apartment_a")
     assert poll(lambda: real_viewer.state.scene.name == name0, timeout_s=60.0)
