@@ -94,7 +94,8 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
             "ms": ms, "skipped": skipped}
 
 
-LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0}
+LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0,
+                                    "calib_motions": ("forward", "left", "right"), "calib_axes": ("forward", "left", "yaw")}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 
 
@@ -198,6 +199,10 @@ def main(argv: list[str] | None = None) -> dict:
                     help="learn the odometry's per-motion bias online from F_track's corrections")
     ap.add_argument("--calib-prior-steps", type=float, default=TrackerConfig.calib_prior_steps,
                     help="shrinkage of the learned odometry bias (pseudo-steps at zero)")
+    ap.add_argument("--calib-motions", nargs="+", choices=["forward", "left", "right"],
+                    default=list(TrackerConfig.calib_motions), help="motion classes the self-calibration corrects")
+    ap.add_argument("--calib-axes", nargs="+", choices=["forward", "left", "yaw"],
+                    default=list(TrackerConfig.calib_axes), help="step components the self-calibration corrects")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -214,7 +219,8 @@ def main(argv: list[str] | None = None) -> dict:
                                       observed_only=a.observed_only, yaw_scan_deg=tuple(a.yaw_scan),
                                       w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
                                       min_gain=a.min_gain, trim=a.trim, self_calibrate=a.self_calibrate,
-                                      calib_prior_steps=a.calib_prior_steps))
+                                      calib_prior_steps=a.calib_prior_steps,
+                                      calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes)))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

@@ -69,10 +69,18 @@ class TrackerConfig:
     self_calibrate: bool = False
     """Learn the odometry's systematic error per motion (forward / turn left / turn right) online from F_track's own
     corrections and add it to each new odometry step before tracking (:class:`OdometryCalibrator`). Off: measured
-    worse on the 100 test trajectories (ATE 0.420 m against 0.342 m without; better on 8 val ones, 0.269 against
-    0.339), as the calibrator also integrates F_track's own small pull (LOCALIZER_CARD.md)."""
+    worse on the 100 test trajectories (ATE 0.420 m against 0.342 m without) and on 16 val ones (0.364 against 0.322;
+    better on the first 8, 0.269 against 0.339), as the calibrator also integrates F_track's own noise and small pull
+    (LOCALIZER_CARD.md)."""
     calib_prior_steps: float = 5.0
     """Shrinkage of the learned bias towards zero: ``bias = sum(corrections) / (n + calib_prior_steps)``."""
+    calib_motions: tuple[str, ...] = ("forward", "left", "right")
+    """Motion classes the calibrator learns and corrects (the others keep their reported steps). ``("left",
+    "right")``: turns only, the classes whose sensor error is large (2 cm sideways per turn) against F_track's own
+    pull, which forward steps (0.14 cm sensor bias) would otherwise integrate. Measured no better: 0.364 m on 16 val
+    trajectories (``calib_axes=("left",)`` too: 0.363) against 0.322 without calibration."""
+    calib_axes: tuple[str, ...] = ("forward", "left", "yaw")
+    """Step components the calibrator corrects (``STEP_AXES``); ``("left",)``: the sideways component only."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -236,6 +244,8 @@ class Tracker:
 
 MOTIONS = ("forward", "left", "right")
 """Motion classes of :class:`OdometryCalibrator`, told apart by the reported step itself."""
+STEP_AXES = ("forward", "left", "yaw")
+"""Components of a step (forward m, left m, dyaw rad) that :class:`OdometryCalibrator` may correct."""
 
 
 def motion_class(odometry: tuple[float, float, float], turn_deg: float = 5.0, min_forward: float = 0.05) -> str | None:
@@ -259,9 +269,15 @@ class OdometryCalibrator:
     :meth:`correct` adds it to the next reported step of that class. Steps whose tracking was skipped teach nothing.
     """
 
-    def __init__(self, prior_steps: float = 5.0, clip: tuple[float, float, float] = (0.05, 0.05, math.radians(3.0))
-                 ) -> None:
+    def __init__(self, prior_steps: float = 5.0, clip: tuple[float, float, float] = (0.05, 0.05, math.radians(3.0)),
+                 motions: tuple[str, ...] = MOTIONS, axes: tuple[str, ...] = STEP_AXES) -> None:
+        for name, given, known in (("motion classes", motions, MOTIONS), ("step axes", axes, STEP_AXES)):
+            unknown = set(given) - set(known)
+            if unknown:
+                raise ValueError(f"unknown {name} {sorted(unknown)}; choose from {known}")
         self.prior_steps, self.clip = float(prior_steps), np.asarray(clip, dtype=np.float64)
+        self.motions = tuple(motions)
+        self.mask = np.array([a in axes for a in STEP_AXES], dtype=np.float64)  # (3,) 1 = corrected component
         self.sums = {m: np.zeros(3) for m in MOTIONS}
         self.counts = {m: 0 for m in MOTIONS}
 
@@ -273,15 +289,15 @@ class OdometryCalibrator:
     def correct(self, odometry: tuple[float, float, float]) -> tuple[float, float, float]:
         """The reported step plus its class's learned correction (unchanged for an unclassified step)."""
         m = motion_class(odometry)
-        if m is None:
+        if m is None or m not in self.motions:
             return tuple(float(v) for v in odometry)
-        b = self.bias(m)
+        b = self.bias(m) * self.mask
         return float(odometry[0] + b[0]), float(odometry[1] + b[1]), float(odometry[2] + b[2])
 
     def update(self, odometry: tuple[float, float, float], previous: Pose2D, tracked: Pose2D) -> None:
         """Learn from one tracked step: ``previous`` and ``tracked`` are the map-frame poses before and after it."""
         m = motion_class(odometry)
-        if m is None:
+        if m is None or m not in self.motions:
             return
         step = np.asarray(tracked.relative_to(previous).to_odometry(), dtype=np.float64)
         c = step - np.asarray(odometry, dtype=np.float64)
@@ -305,7 +321,9 @@ class TrackedMapper:
 
     def _new_calibrator(self) -> "OdometryCalibrator | None":
         t = self.tracker
-        return OdometryCalibrator(t.cfg.calib_prior_steps) if t is not None and t.cfg.self_calibrate else None
+        if t is None or not t.cfg.self_calibrate:
+            return None
+        return OdometryCalibrator(t.cfg.calib_prior_steps, motions=t.cfg.calib_motions, axes=t.cfg.calib_axes)
 
     def _integrate(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         rgb_t = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).permute(2, 0, 1).contiguous()

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from rnr_viz.geometry.camera import Intrinsics
@@ -215,6 +216,24 @@ def test_odometry_calibrator_clips_outlier_corrections_and_starts_at_zero():
     p0 = Pose2D.identity()
     cal.update((0.25, 0.0, 0.0), p0, p0.compose(Pose2D.from_odometry(1.25, 0.0, 0.0)))  # a 1 m jump: a wrong minimum
     np.testing.assert_allclose(cal.bias("forward"), [0.05, 0.0, 0.0])
+
+
+def test_odometry_calibrator_restricted_to_turns_leaves_forward_steps_alone():
+    cal = OdometryCalibrator(prior_steps=0.0, motions=("left", "right"))
+    p0 = Pose2D.identity()
+    cal.update((0.25, 0.0, 0.0), p0, p0.compose(Pose2D.from_odometry(0.24, 0.01, 0.0)))  # forward: not learned
+    cal.update((0.0, 0.02, math.radians(10)), p0, p0.compose(Pose2D.from_odometry(0.0, 0.0, math.radians(10))))
+    assert cal.counts["forward"] == 0 and cal.counts["left"] == 1
+    assert cal.correct((0.25, 0.0, 0.0)) == (0.25, 0.0, 0.0)
+    np.testing.assert_allclose(cal.correct((0.0, 0.02, math.radians(10))), [0.0, 0.0, math.radians(10)], atol=1e-9)
+    with pytest.raises(ValueError, match="unknown motion"):
+        OdometryCalibrator(motions=("backward",))
+    sideways = OdometryCalibrator(prior_steps=0.0, motions=("left",), axes=("left",))  # learns all, corrects one axis
+    sideways.update((0.0, 0.02, math.radians(10)), p0, p0.compose(Pose2D.from_odometry(0.01, 0.0, math.radians(9))))
+    np.testing.assert_allclose(sideways.correct((0.0, 0.02, math.radians(10))), [0.0, 0.0, math.radians(10)],
+                               atol=1e-9)
+    with pytest.raises(ValueError, match="unknown step axes"):
+        OdometryCalibrator(axes=("up",))
 
 
 def test_self_calibrating_mapper_only_learns_from_tracked_steps(box_room):
