@@ -306,6 +306,28 @@ class OdometryCalibrator:
         self.counts[m] += 1
 
 
+def calibrated_track(previous: Pose2D, odometry: tuple[float, float, float], calibrator: "OdometryCalibrator | None",
+                     track: Callable[[Pose2D], tuple[Pose2D, bool]] | None) -> Pose2D:
+    """One pose update: the reported step (plus ``calibrator``'s learned correction) composed onto ``previous``, then
+    ``track(guess) -> (pose, skipped)`` (None: odometry only); a step that was tracked teaches the calibrator.
+    Shared by :class:`TrackedMapper` and the navigation agent, so both run the same sequence."""
+    step = calibrator.correct(odometry) if calibrator is not None else odometry
+    guess = previous.compose(Pose2D.from_odometry(*step))
+    if track is None:
+        return guess
+    pose, skipped = track(guess)
+    if calibrator is not None and not skipped:
+        calibrator.update(odometry, previous, pose)
+    return pose
+
+
+def new_calibrator(cfg: "TrackerConfig", enabled: bool | None = None) -> "OdometryCalibrator | None":
+    """The :class:`OdometryCalibrator` of ``cfg`` (its prior, motions and axes) when ``enabled`` (default
+    ``cfg.self_calibrate``), else None."""
+    on = cfg.self_calibrate if enabled is None else enabled
+    return OdometryCalibrator(cfg.calib_prior_steps, motions=cfg.calib_motions, axes=cfg.calib_axes) if on else None
+
+
 class TrackedMapper:
     """The mapping loop with tracking: odometry composition -> F_track -> F_map at the tracked pose.
 
@@ -320,10 +342,7 @@ class TrackedMapper:
         self.calibrator = self._new_calibrator()
 
     def _new_calibrator(self) -> "OdometryCalibrator | None":
-        t = self.tracker
-        if t is None or not t.cfg.self_calibrate:
-            return None
-        return OdometryCalibrator(t.cfg.calib_prior_steps, motions=t.cfg.calib_motions, axes=t.cfg.calib_axes)
+        return new_calibrator(self.tracker.cfg) if self.tracker is not None else None
 
     def _integrate(self, rgb: np.ndarray, depth: np.ndarray) -> None:
         rgb_t = torch.from_numpy(np.asarray(rgb, dtype=np.float32) / 255.0).permute(2, 0, 1).contiguous()
@@ -341,15 +360,15 @@ class TrackedMapper:
 
     def step(self, rgb: np.ndarray, depth: np.ndarray, odometry: tuple[float, float, float]) -> Pose2D:
         """Compose the odometry, track (unless skipped), register the frame; returns the map-frame pose."""
-        previous = self.pose
-        step = self.calibrator.correct(odometry) if self.calibrator is not None else odometry
-        guess = previous.compose(Pose2D.from_odometry(*step))
-        self.pose, self.last_info = guess, None
-        if self.tracker is not None:
-            p, _, self.last_info = self.tracker.track(self.state, rgb, depth, guess.as_array())
-            self.pose = Pose2D(float(p[0]), float(p[1]), wrap_angle(float(p[2])))
-            if self.calibrator is not None and not self.last_info.skipped:
-                self.calibrator.update(odometry, previous, self.pose)
+        self.last_info = None
+        tracker = self.tracker
+
+        def track(guess: Pose2D) -> tuple[Pose2D, bool]:
+            assert tracker is not None
+            p, _, self.last_info = tracker.track(self.state, rgb, depth, guess.as_array())
+            return Pose2D(float(p[0]), float(p[1]), wrap_angle(float(p[2]))), self.last_info.skipped
+
+        self.pose = calibrated_track(self.pose, odometry, self.calibrator, track if tracker is not None else None)
         self._integrate(rgb, depth)
         self.steps += 1
         return self.pose

@@ -27,7 +27,7 @@ from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gray_image
 from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
                                            select_node)
-from rnr_viz.model.tracker import OdometryCalibrator
+from rnr_viz.model.tracker import TrackerConfig, calibrated_track, new_calibrator
 from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
 from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
                                          goal_in_map, goal_yaw_in_map)
@@ -231,8 +231,8 @@ class RNRNavAgent:
         key = episode.episode_id.encode() if episode is not None else b""
         self.rng = np.random.default_rng([self.cfg.seed, *key])
         self.pose = Pose2D.identity()
-        self.calibrator = (OdometryCalibrator() if self.cfg.self_calibrate_odometry and self.tracker is not None
-                           else None)
+        self.calibrator = (new_calibrator(getattr(self.tracker, "cfg", TrackerConfig()), enabled=True)
+                           if self.cfg.self_calibrate_odometry and self.tracker is not None else None)
         self.t = 0
         self.last_action: Action | None = None
         self.queue: list[Action] = [Action.TURN_LEFT] * self.cfg.spin_steps
@@ -275,14 +275,15 @@ class RNRNavAgent:
     def _update_pose(self, obs: Observation, tm: dict) -> None:
         t0 = time.perf_counter()
         if self.t > 0:
-            previous = self.pose
-            step = self.calibrator.correct(obs.odometry) if self.calibrator is not None else obs.odometry
-            prior = previous.compose(Pose2D.from_odometry(*step))
-            if self.tracker is not None:
-                prior = self.tracker.track(self.map_state, prior, obs.rgb, obs.depth)
-                if self.calibrator is not None and not getattr(self.tracker, "last_skipped", False):
-                    self.calibrator.update(obs.odometry, previous, prior)
-            self.pose = prior
+            tracker = self.tracker
+
+            def track(guess: Pose2D) -> tuple[Pose2D, bool]:
+                assert tracker is not None
+                pose = tracker.track(self.map_state, guess, obs.rgb, obs.depth)
+                return pose, bool(getattr(tracker, "last_skipped", False))
+
+            self.pose = calibrated_track(self.pose, obs.odometry, self.calibrator,
+                                         track if tracker is not None else None)
         if self.last_action == Action.MOVE_FORWARD and obs.collided:
             self.collisions += 1
             ahead = self.pose.xz + self.pose.forward_xz() * (self.cfg.planner.body_radius + 0.1)

@@ -49,6 +49,11 @@ class TrackerAdapter:
         self.last_skipped = True
         """Whether the last call kept the prior without tracking (empty map or too little coverage)."""
 
+    @property
+    def cfg(self):
+        """The wrapped tracker's ``TrackerConfig`` (the agent's odometry calibrator takes its settings)."""
+        return self.tracker.cfg
+
     def track(self, state: MapState, prior: Pose2D, rgb: np.ndarray, depth: np.ndarray) -> Pose2D:
         self.last_skipped = True
         if not bool((state.counts > 0).any()):

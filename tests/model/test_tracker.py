@@ -11,7 +11,8 @@ from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
 from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
 from rnr_viz.model.decoder import camera_rays_map
 from rnr_viz.model.rnr_map import RNRMap
-from rnr_viz.model.tracker import OdometryCalibrator, TrackedMapper, Tracker, TrackerConfig, motion_class
+from rnr_viz.model.tracker import (OdometryCalibrator, TrackedMapper, Tracker, TrackerConfig, calibrated_track,
+                                  motion_class, new_calibrator)
 from rnr_viz.scene.renderer import Renderer
 
 K = Intrinsics.from_hfov(32, 32)
@@ -234,6 +235,21 @@ def test_odometry_calibrator_restricted_to_turns_leaves_forward_steps_alone():
                                atol=1e-9)
     with pytest.raises(ValueError, match="unknown step axes"):
         OdometryCalibrator(axes=("up",))
+
+
+def test_calibrated_track_composes_tracks_and_learns_only_from_tracked_steps():
+    p0, odo = Pose2D(1.0, 2.0, 0.5), (0.25, 0.01, 0.0)
+    guess = p0.compose(Pose2D.from_odometry(*odo))
+    assert calibrated_track(p0, odo, None, None) == guess  # odometry only
+    cal = new_calibrator(TrackerConfig(), enabled=True)
+    assert cal is not None and new_calibrator(TrackerConfig()) is None  # off unless asked
+    seen: list[Pose2D] = []
+    truth = p0.compose(Pose2D.from_odometry(0.25, 0.0, 0.0))
+    out = calibrated_track(p0, odo, cal, lambda g: (seen.append(g) or truth, True))  # skipped: teaches nothing
+    assert out == truth and seen == [guess] and cal.counts["forward"] == 0
+    calibrated_track(p0, odo, cal, lambda g: (truth, False))
+    assert cal.counts["forward"] == 1
+    np.testing.assert_allclose(cal.bias("forward"), [0.0, -0.01 / 6.0, 0.0], atol=1e-9)  # 1 step, 5 prior steps
 
 
 def test_self_calibrating_mapper_only_learns_from_tracked_steps(box_room):
