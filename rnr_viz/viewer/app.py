@@ -236,8 +236,9 @@ def switch_scene(app: RnrVizApp, key: str) -> None:
         app.plan_canvas = draw.make_plan_canvas(app)
         app._draw_scene_mesh()
         st.query.result = None
-    split = next((e.split for e in st.episodes), "random")
-    app.select_episode(split, 0)
+        # the first episode starts under the same lock: no step can run the old episode in the new scene
+        split = next((e.split for e in st.episodes), "random")
+        app.select_episode(split, 0)
     app.look_from_above(None)
 
 
