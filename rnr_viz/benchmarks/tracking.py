@@ -95,7 +95,8 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
 
 
 LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0,
-                                    "calib_motions": ("forward", "left", "right"), "calib_axes": ("forward", "left", "yaw")}
+                                    "calib_motions": ("forward", "left", "right"), "calib_axes": ("forward", "left", "yaw"),
+                                    "lr_schedule": "constant"}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 
 
@@ -203,6 +204,8 @@ def main(argv: list[str] | None = None) -> dict:
                     default=list(TrackerConfig.calib_motions), help="motion classes the self-calibration corrects")
     ap.add_argument("--calib-axes", nargs="+", choices=["forward", "left", "yaw"],
                     default=list(TrackerConfig.calib_axes), help="step components the self-calibration corrects")
+    ap.add_argument("--lr-schedule", choices=["constant", "cosine"], default=TrackerConfig.lr_schedule,
+                    help="Adam step size over the iterations")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -220,7 +223,8 @@ def main(argv: list[str] | None = None) -> dict:
                                       w_depth=a.w_depth, edge_frac=a.edge_frac, edge_quantile=a.edge_quantile, blend=a.blend,
                                       min_gain=a.min_gain, trim=a.trim, self_calibrate=a.self_calibrate,
                                       calib_prior_steps=a.calib_prior_steps,
-                                      calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes)))
+                                      calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes),
+                                      lr_schedule=a.lr_schedule))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

@@ -81,6 +81,10 @@ class TrackerConfig:
     trajectories (``calib_axes=("left",)`` too: 0.363) against 0.322 without calibration."""
     calib_axes: tuple[str, ...] = ("forward", "left", "yaw")
     """Step components the calibrator corrects (``STEP_AXES``); ``("left",)``: the sideways component only."""
+    lr_schedule: str = "constant"
+    """Adam step size over the iterations: ``constant`` (``lr`` throughout) or ``cosine`` (annealed from ``lr`` towards
+    0 by the last iteration, ``torch.optim.lr_scheduler.CosineAnnealingLR``): Adam's steps are about ``lr`` whatever
+    the gradient's size, so a constant step keeps jittering around the minimum."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -175,6 +179,10 @@ class Tracker:
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
         theta = torch.zeros(3, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=cfg.lr)
+        if cfg.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', not {cfg.lr_schedule!r}")
+        sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.iterations, 1))
+                 if cfg.lr_schedule == "cosine" else None)
         best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []
         for i in range(cfg.iterations + 1):
             pose = pose_init + scale * theta
@@ -188,6 +196,8 @@ class Tracker:
             if not last:  # gradient for the pose only: no weight gradients computed or accumulated (~25 % faster)
                 (theta.grad,) = torch.autograd.grad(loss, [theta])
                 opt.step()
+                if sched is not None:
+                    sched.step()
         init_loss = scan_losses[0] if scan_losses else losses[0]
         if cfg.min_gain > 0 and best_loss > (1.0 - cfg.min_gain) * init_loss:
             best_pose, best_loss, best_i = pose_init.clone(), init_loss, 0

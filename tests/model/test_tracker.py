@@ -57,6 +57,30 @@ def test_tracking_recovers_perturbed_pose():
         assert loss <= info.init_loss and loss == min(info.losses)
 
 
+def test_cosine_schedule_shrinks_the_last_steps_and_still_recovers_the_pose():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    init = true + torch.tensor([0.14, 0.1, math.radians(-5.0)])
+    out = {}
+    for schedule in ("constant", "cosine"):
+        tracker = Tracker(None, TrackerConfig(iterations=30, lr=0.02, lr_schedule=schedule))
+        pix = tracker.sample_pixels(gt_depth.view(32, 32))
+        trail = []
+
+        def render(pose, idx, trail=trail):
+            trail.append(pose.detach().clone())
+            return room_render(pose, idx)
+
+        pose, _, _ = tracker.optimise(render, gt_rgb[pix], gt_depth[pix], pix, init)
+        assert float(torch.linalg.norm(pose[:2] - true[:2])) < 0.5 * float(torch.linalg.norm(init[:2] - true[:2]))
+        out[schedule] = float(torch.linalg.norm(trail[-1] - trail[-2]))  # the last Adam step
+    assert out["cosine"] < 0.1 * out["constant"]  # annealed: the last step is a small fraction of lr
+    with pytest.raises(ValueError, match="lr_schedule"):
+        Tracker(None, TrackerConfig(lr_schedule="step")).optimise(room_render, gt_rgb[:10], gt_depth[:10],
+                                                                   all_pix[:10], init)
+
+
 def test_tracker_keeps_initial_pose_when_it_is_best():
     true = torch.tensor([0.0, 0.0, 0.0])
     pix = torch.arange(0, 32 * 32, 5)
