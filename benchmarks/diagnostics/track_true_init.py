@@ -6,7 +6,9 @@ odometry, so the tracker starts at the true pose relative to its previous estima
 motion class (forward cm, left cm, dyaw deg; mean = the tracker's own bias, std = its noise) says whether F_track
 pulls a correct start away, and which way (e.g. towards the previous pose: shorter steps, smaller turns).
 
-python benchmarks/diagnostics/track_true_init.py [N_TRAJ] [STEPS]"""
+python benchmarks/diagnostics/track_true_init.py [N_TRAJ] [STEPS] [PIXELS] [ITERATIONS] [YAW_SCALE]
+
+(PIXELS, ITERATIONS, YAW_SCALE: the tracker's, default the shipped ``TrackerConfig``'s.)"""
 import math
 import sys
 
@@ -25,6 +27,10 @@ UNITS = np.array([100.0, 100.0, 180.0 / math.pi])  # m, m, rad -> cm, cm, deg
 def main() -> None:
     n_traj = int(sys.argv[1]) if len(sys.argv) > 1 else 4
     steps = int(sys.argv[2]) if len(sys.argv) > 2 else 100
+    cfg = TrackerConfig()
+    cfg = TrackerConfig(pixels=int(sys.argv[3]) if len(sys.argv) > 3 else cfg.pixels,
+                        iterations=int(sys.argv[4]) if len(sys.argv) > 4 else cfg.iterations,
+                        yaw_scale=float(sys.argv[5]) if len(sys.argv) > 5 else cfg.yaw_scale)
     torch.set_num_threads(2)
     model = _model(str(default_weights_path()))
     scenes = split_seeds("val")
@@ -35,7 +41,7 @@ def main() -> None:
         sim.reseed([0, scene_seed, idx])
         rng = np.random.default_rng([0, scene_seed, idx])
         obs = sim.reset(sim.sample_navigable_pose(rng, min_clearance=0.3))
-        mapper = TrackedMapper(model, Tracker(model, TrackerConfig()))
+        mapper = TrackedMapper(model, Tracker(model, cfg))
         mapper.reset(obs.rgb, obs.depth)
         prev_gt = obs.gt_pose
         for _, action in zip(range(steps - 1), _actions(sim, rng)):
@@ -50,8 +56,8 @@ def main() -> None:
                 err[m].append(e * UNITS)
             prev_gt = obs.gt_pose
         print(f"trajectory {idx} (scene {scene_seed}) done", flush=True)
-    print(f"{n_traj} val trajectories x {steps} steps, started at the true step; tracked - true step "
-          "(forward cm, left cm, dyaw deg)")
+    print(f"{n_traj} val trajectories x {steps} steps, {cfg.pixels} pixels, {cfg.iterations} iterations,"
+          f" yaw_scale {cfg.yaw_scale}, started at the true step; tracked - true step (forward cm, left cm, dyaw deg)")
     for m in MOTIONS:
         a = np.array(err[m]).reshape(-1, 3)
         se = a.std(0) / math.sqrt(max(len(a), 1))

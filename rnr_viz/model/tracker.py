@@ -84,7 +84,8 @@ class TrackerConfig:
     lr_schedule: str = "constant"
     """Adam step size over the iterations: ``constant`` (``lr`` throughout) or ``cosine`` (annealed from ``lr`` towards
     0 by the last iteration, ``torch.optim.lr_scheduler.CosineAnnealingLR``): Adam's steps are about ``lr`` whatever
-    the gradient's size, so a constant step keeps jittering around the minimum."""
+    the gradient's size, so a constant step keeps jittering around the minimum. On 16 val trajectories cosine was worse
+    (ATE 0.340 m at lr 2e-3, 0.358 at 3e-3, against 0.322 constant; LOCALIZER_CARD.md)."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
