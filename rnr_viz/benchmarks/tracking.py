@@ -96,7 +96,7 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
 
 LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0,
                                     "calib_motions": ("forward", "left", "right"), "calib_axes": ("forward", "left", "yaw"),
-                                    "lr_schedule": "constant"}
+                                    "lr_schedule": "constant", "select": "best", "tail": 5}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 
 
@@ -206,6 +206,9 @@ def main(argv: list[str] | None = None) -> dict:
                     default=list(TrackerConfig.calib_axes), help="step components the self-calibration corrects")
     ap.add_argument("--lr-schedule", choices=["constant", "cosine"], default=TrackerConfig.lr_schedule,
                     help="Adam step size over the iterations")
+    ap.add_argument("--select", choices=["best", "tail_mean"], default=TrackerConfig.select,
+                    help="pose kept per frame: the lowest-loss iterate or the mean of the last --tail iterates")
+    ap.add_argument("--tail", type=int, default=TrackerConfig.tail, help="iterates averaged by --select tail_mean")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -224,7 +227,7 @@ def main(argv: list[str] | None = None) -> dict:
                                       min_gain=a.min_gain, trim=a.trim, self_calibrate=a.self_calibrate,
                                       calib_prior_steps=a.calib_prior_steps,
                                       calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes),
-                                      lr_schedule=a.lr_schedule))
+                                      lr_schedule=a.lr_schedule, select=a.select, tail=a.tail))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

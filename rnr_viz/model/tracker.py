@@ -86,6 +86,13 @@ class TrackerConfig:
     0 by the last iteration, ``torch.optim.lr_scheduler.CosineAnnealingLR``): Adam's steps are about ``lr`` whatever
     the gradient's size, so a constant step keeps jittering around the minimum. On 16 val trajectories cosine was worse
     (ATE 0.340 m at lr 2e-3, 0.358 at 3e-3, against 0.322 constant; LOCALIZER_CARD.md)."""
+    select: str = "best"
+    """Which pose a frame keeps: ``best`` (the lowest-loss iterate, the initial pose included) or ``tail_mean`` (the
+    mean of the last ``tail`` iterates: Adam's fixed-size steps oscillate around the minimum, and their mean sits
+    nearer to it than any one of them, without shortening the reach). Measured no better on 16 val trajectories
+    (ATE 0.333 m with ``tail=5`` against 0.322 m; LOCALIZER_CARD.md)."""
+    tail: int = 5
+    """Iterates averaged by ``select="tail_mean"`` (the final one included)."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -97,7 +104,7 @@ class TrackInfo:
     skipped: bool
     init_loss: float
     best_iter: int
-    """Index of the kept iterate (0 = the initial pose)."""
+    """Index of the kept iterate (0 = the initial pose; -1 = a mean of iterates, ``select="tail_mean"``)."""
     losses: list[float] = field(default_factory=list)
     coverage: float = 1.0
 
@@ -182,12 +189,16 @@ class Tracker:
         opt = torch.optim.Adam([theta], lr=cfg.lr)
         if cfg.lr_schedule not in ("constant", "cosine"):
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', not {cfg.lr_schedule!r}")
+        if cfg.select not in ("best", "tail_mean") or cfg.tail < 1:
+            raise ValueError(f"select must be 'best' or 'tail_mean' with tail >= 1, not {cfg.select!r}, {cfg.tail}")
         sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.iterations, 1))
                  if cfg.lr_schedule == "cosine" else None)
         best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []
+        tail: list[torch.Tensor] = []  # the last ``cfg.tail`` iterates, (3,) each
         for i in range(cfg.iterations + 1):
             pose = pose_init + scale * theta
             last = i == cfg.iterations
+            tail = (tail + [pose.detach().clone()])[-cfg.tail:]
             with torch.set_grad_enabled(not last):
                 rgb, depth = render(pose, pix)
                 loss = photometric_loss(rgb, depth, gt_rgb, gt_depth, cfg.w_depth, cfg.max_depth, cfg.trim)
@@ -200,6 +211,11 @@ class Tracker:
                 if sched is not None:
                     sched.step()
         init_loss = scan_losses[0] if scan_losses else losses[0]
+        if cfg.select == "tail_mean":
+            best_pose, best_i = torch.stack(tail).mean(0), -1
+            with torch.no_grad():
+                best_loss = float(photometric_loss(*render(best_pose, pix), gt_rgb, gt_depth, cfg.w_depth,
+                                                   cfg.max_depth, cfg.trim))
         if cfg.min_gain > 0 and best_loss > (1.0 - cfg.min_gain) * init_loss:
             best_pose, best_loss, best_i = pose_init.clone(), init_loss, 0
         if cfg.blend != 1.0:

@@ -12,7 +12,7 @@ from rnr_viz.model.configs import DecoderConfig, RNRMapConfig
 from rnr_viz.model.decoder import camera_rays_map
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.model.tracker import (OdometryCalibrator, TrackedMapper, Tracker, TrackerConfig, calibrated_track,
-                                  motion_class, new_calibrator)
+                                  motion_class, new_calibrator, photometric_loss)
 from rnr_viz.scene.renderer import Renderer
 
 K = Intrinsics.from_hfov(32, 32)
@@ -79,6 +79,32 @@ def test_cosine_schedule_shrinks_the_last_steps_and_still_recovers_the_pose():
     with pytest.raises(ValueError, match="lr_schedule"):
         Tracker(None, TrackerConfig(lr_schedule="step")).optimise(room_render, gt_rgb[:10], gt_depth[:10],
                                                                    all_pix[:10], init)
+
+
+def test_tail_mean_keeps_the_mean_of_the_last_iterates_and_recovers_the_pose():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    init = true + torch.tensor([0.14, 0.1, math.radians(-5.0)])
+    tracker = Tracker(None, TrackerConfig(iterations=30, lr=0.02, select="tail_mean", tail=4))
+    pix = tracker.sample_pixels(gt_depth.view(32, 32))
+    trail = []
+
+    def render(pose, idx):
+        trail.append(pose.detach().clone())
+        return room_render(pose, idx)
+
+    pose, loss, info = tracker.optimise(render, gt_rgb[pix], gt_depth[pix], pix, init)
+    assert len(trail) == 30 + 1 + 1  # every iterate, then the kept mean once more for its loss
+    assert torch.allclose(pose, torch.stack(trail[-5:-1]).mean(0))
+    assert torch.equal(trail[-1], pose) and info.best_iter == -1
+    with torch.no_grad():
+        assert loss == pytest.approx(float(photometric_loss(*room_render(pose, pix), gt_rgb[pix], gt_depth[pix],
+                                                            1.0, 10.0)))
+    assert float(torch.linalg.norm(pose[:2] - true[:2])) < 0.5 * float(torch.linalg.norm(init[:2] - true[:2]))
+    for bad in (dict(select="median"), dict(select="tail_mean", tail=0)):
+        with pytest.raises(ValueError, match="select"):
+            Tracker(None, TrackerConfig(**bad)).optimise(room_render, gt_rgb[:10], gt_depth[:10], all_pix[:10], init)
 
 
 def test_tracker_keeps_initial_pose_when_it_is_best():
