@@ -27,10 +27,10 @@ UNITS = np.array([100.0, 100.0, 180.0 / math.pi])  # m, m, rad -> cm, cm, deg
 def main() -> None:
     n_traj = int(sys.argv[1]) if len(sys.argv) > 1 else 4
     steps = int(sys.argv[2]) if len(sys.argv) > 2 else 100
-    cfg = TrackerConfig()
-    cfg = TrackerConfig(pixels=int(sys.argv[3]) if len(sys.argv) > 3 else cfg.pixels,
-                        iterations=int(sys.argv[4]) if len(sys.argv) > 4 else cfg.iterations,
-                        yaw_scale=float(sys.argv[5]) if len(sys.argv) > 5 else cfg.yaw_scale)
+    shipped = TrackerConfig()
+    cfg = TrackerConfig(pixels=int(sys.argv[3]) if len(sys.argv) > 3 else shipped.pixels,
+                        iterations=int(sys.argv[4]) if len(sys.argv) > 4 else shipped.iterations,
+                        yaw_scale=float(sys.argv[5]) if len(sys.argv) > 5 else shipped.yaw_scale)
     torch.set_num_threads(2)
     model = _model(str(default_weights_path()))
     scenes = split_seeds("val")

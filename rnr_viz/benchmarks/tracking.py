@@ -95,7 +95,8 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
 
 
 LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0,
-                                    "calib_motions": ("forward", "left", "right"), "calib_axes": ("forward", "left", "yaw"),
+                                    "calib_motions": ("forward", "left", "right"),
+                                    "calib_axes": ("forward", "left", "yaw"),
                                     "lr_schedule": "constant", "select": "best", "tail": 5}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 

@@ -96,6 +96,12 @@ class TrackerConfig:
     seed: int = 0
     """Seed of the pixel sampler."""
 
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', not {self.lr_schedule!r}")
+        if self.select not in ("best", "tail_mean") or self.tail < 1:
+            raise ValueError(f"select must be 'best' or 'tail_mean' with tail >= 1, not {self.select!r}, {self.tail}")
+
 
 @dataclass
 class TrackInfo:
@@ -187,10 +193,6 @@ class Tracker:
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
         theta = torch.zeros(3, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=cfg.lr)
-        if cfg.lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"lr_schedule must be 'constant' or 'cosine', not {cfg.lr_schedule!r}")
-        if cfg.select not in ("best", "tail_mean") or cfg.tail < 1:
-            raise ValueError(f"select must be 'best' or 'tail_mean' with tail >= 1, not {cfg.select!r}, {cfg.tail}")
         sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.iterations, 1))
                  if cfg.lr_schedule == "cosine" else None)
         best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []
