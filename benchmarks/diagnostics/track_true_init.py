@@ -6,9 +6,9 @@ odometry, so the tracker starts at the true pose relative to its previous estima
 motion class (forward cm, left cm, dyaw deg; mean = the tracker's own bias, std = its noise) says whether F_track
 pulls a correct start away, and which way (e.g. towards the previous pose: shorter steps, smaller turns).
 
-python benchmarks/diagnostics/track_true_init.py [N_TRAJ] [STEPS] [PIXELS] [ITERATIONS] [YAW_SCALE]
+python benchmarks/diagnostics/track_true_init.py [N_TRAJ] [STEPS] [PIXELS] [ITERATIONS] [YAW_SCALE] [OPTIMIZER]
 
-(PIXELS, ITERATIONS, YAW_SCALE: the tracker's, default the shipped ``TrackerConfig``'s.)"""
+(PIXELS, ITERATIONS, YAW_SCALE, OPTIMIZER (adam | lm): the tracker's, default the shipped ``TrackerConfig``'s.)"""
 import math
 import sys
 
@@ -30,7 +30,8 @@ def main() -> None:
     shipped = TrackerConfig()
     cfg = TrackerConfig(pixels=int(sys.argv[3]) if len(sys.argv) > 3 else shipped.pixels,
                         iterations=int(sys.argv[4]) if len(sys.argv) > 4 else shipped.iterations,
-                        yaw_scale=float(sys.argv[5]) if len(sys.argv) > 5 else shipped.yaw_scale)
+                        yaw_scale=float(sys.argv[5]) if len(sys.argv) > 5 else shipped.yaw_scale,
+                        optimizer=sys.argv[6] if len(sys.argv) > 6 else shipped.optimizer)
     torch.set_num_threads(2)
     model = _model(str(default_weights_path()))
     scenes = split_seeds("val")
@@ -57,7 +58,7 @@ def main() -> None:
             prev_gt = obs.gt_pose
         print(f"trajectory {idx} (scene {scene_seed}) done", flush=True)
     print(f"{n_traj} val trajectories x {steps} steps, {cfg.pixels} pixels, {cfg.iterations} iterations,"
-          f" yaw_scale {cfg.yaw_scale}, started at the true step; tracked - true step (forward cm, left cm, dyaw deg)")
+          f" yaw_scale {cfg.yaw_scale}, {cfg.optimizer}, started at the true step; tracked - true step (forward cm, left cm, dyaw deg)")
     for m in MOTIONS:
         a = np.array(err[m]).reshape(-1, 3)
         se = a.std(0) / math.sqrt(max(len(a), 1))

@@ -15,6 +15,7 @@ import contextlib
 import functools
 import hashlib
 import json
+import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -97,7 +98,10 @@ def run_trajectory(job: tuple[int, int, int, dict, str, int, int, str]) -> dict:
 LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib_prior_steps": 5.0,
                                     "calib_motions": ("forward", "left", "right"),
                                     "calib_axes": ("forward", "left", "yaw"),
-                                    "lr_schedule": "constant", "select": "best", "tail": 5}
+                                    "lr_schedule": "constant", "select": "best", "tail": 5,
+                                    "adam_betas": TrackerConfig.adam_betas, "optimizer": "adam", "fd_step": TrackerConfig.fd_step,
+                                    "lm_damping": TrackerConfig.lm_damping, "lm_max_step": TrackerConfig.lm_max_step,
+                                    "irls_eps": TrackerConfig.irls_eps}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
 
 
@@ -210,6 +214,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--select", choices=["best", "tail_mean"], default=TrackerConfig.select,
                     help="pose kept per frame: the lowest-loss iterate or the mean of the last --tail iterates")
     ap.add_argument("--tail", type=int, default=TrackerConfig.tail, help="iterates averaged by --select tail_mean")
+    ap.add_argument("--adam-betas", type=float, nargs=2, default=list(TrackerConfig.adam_betas),
+                    help="Adam's moment decay rates")
+    ap.add_argument("--optimizer", choices=["adam", "lm"], default=TrackerConfig.optimizer,
+                    help="pose optimiser: Adam (paper) or Levenberg-Marquardt (IRLS on the L1 loss)")
+    ap.add_argument("--lm-damping", type=float, default=TrackerConfig.lm_damping, help="initial LM damping")
+    ap.add_argument("--fd-step", type=float, nargs=3, metavar=("X_M", "Z_M", "YAW_DEG"),
+                    default=[*TrackerConfig.fd_step[:2], math.degrees(TrackerConfig.fd_step[2])],
+                    help="forward-difference step of the LM Jacobian")
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--seed", type=int, default=0)
@@ -228,7 +240,10 @@ def main(argv: list[str] | None = None) -> dict:
                                       min_gain=a.min_gain, trim=a.trim, self_calibrate=a.self_calibrate,
                                       calib_prior_steps=a.calib_prior_steps,
                                       calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes),
-                                      lr_schedule=a.lr_schedule, select=a.select, tail=a.tail))
+                                      lr_schedule=a.lr_schedule, select=a.select, tail=a.tail,
+                                      adam_betas=(a.adam_betas[0], a.adam_betas[1]),
+                                      optimizer=a.optimizer, lm_damping=a.lm_damping,
+                                      fd_step=(a.fd_step[0], a.fd_step[1], math.radians(a.fd_step[2]))))
     scenes = split_seeds(a.split)
     jobs = [(scenes[i % len(scenes)], i, a.steps, tcfg, ae, a.seed, a.threads, a.split) for i in range(a.trajectories)]
     jobs.sort(key=lambda j: j[0])  # a worker reuses its simulator for consecutive jobs of one scene

@@ -93,6 +93,25 @@ class TrackerConfig:
     (ATE 0.333 m with ``tail=5`` against 0.322 m; LOCALIZER_CARD.md)."""
     tail: int = 5
     """Iterates averaged by ``select="tail_mean"`` (the final one included)."""
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    """Adam's moment decay rates (torch's defaults); a lower first one turns the step around sooner after it passes
+    the minimum. ``(0.5, 0.999)`` measured the same on 16 val trajectories (ATE 0.326 against 0.322 m)."""
+    optimizer: str = "adam"
+    """``adam`` (the paper's gradient descent, ``lr``-sized steps) or ``lm``: Levenberg-Marquardt on the same L1 loss
+    by iteratively reweighted least squares, the Jacobian of the rendered residuals by forward differences of
+    ``fd_step`` (3 extra no-grad renders per iteration): a damped Gauss-Newton step is sized by the loss's own
+    curvature, so it moves far from a far start and hardly at all from a good one, where Adam's fixed-size steps
+    jitter by about ``lr`` (the per-step noise measured in LOCALIZER_CARD.md). ``iterations`` counts LM steps.
+    Measured much worse: 16 val trajectories ATE 0.684 m with 5 LM steps against Adam's 0.322 (raw 0.782): the local
+    linear model of the rendered residuals does not reach a pose a few cm away (LOCALIZER_CARD.md)."""
+    fd_step: tuple[float, float, float] = (0.005, 0.005, math.radians(0.25))
+    """Forward-difference step of the LM Jacobian (x m, z m, yaw rad)."""
+    lm_damping: float = 1e-2
+    """Initial LM damping ``lambda`` (times diag(J^T W J)); halved after an accepted step, x4 after a rejected one."""
+    lm_max_step: tuple[float, float, float] = (0.05, 0.05, math.radians(3.0))
+    """Largest LM update per iteration (x m, z m, yaw rad), each component clipped."""
+    irls_eps: float = 0.01
+    """IRLS weight floor: residual weights ``1 / max(|r|, irls_eps)`` (L1 as reweighted least squares)."""
     seed: int = 0
     """Seed of the pixel sampler."""
 
@@ -101,6 +120,10 @@ class TrackerConfig:
             raise ValueError(f"lr_schedule must be 'constant' or 'cosine', not {self.lr_schedule!r}")
         if self.select not in ("best", "tail_mean") or self.tail < 1:
             raise ValueError(f"select must be 'best' or 'tail_mean' with tail >= 1, not {self.select!r}, {self.tail}")
+        if self.optimizer not in ("adam", "lm"):
+            raise ValueError(f"optimizer must be 'adam' or 'lm', not {self.optimizer!r}")
+        if self.optimizer == "lm" and (self.trim > 0 or self.yaw_scan_deg or self.select != "best"):
+            raise ValueError("optimizer='lm' supports neither trim, yaw_scan_deg nor select='tail_mean'")
 
 
 @dataclass
@@ -177,10 +200,59 @@ class Tracker:
         pick_u = rest_idx[torch.randperm(rest_idx.numel(), generator=self.generator)[: cfg.pixels - pick_e.numel()]]
         return torch.cat([pick_e, pick_u])
 
+    def _residuals(self, render: RenderFn, pose: torch.Tensor, pix: torch.Tensor, gt_rgb: torch.Tensor,
+                   gt_depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(residuals (4N,): rgb (N*3) then depth / max_depth (N), their L1 weights (4N,)) at ``pose``, no grad;
+        ``(weights * |residuals|).sum()`` is :func:`photometric_loss` (untrimmed)."""
+        cfg = self.cfg
+        with torch.no_grad():
+            rgb, depth = render(pose, pix)
+        n = gt_depth.numel()
+        r = torch.cat([(rgb - gt_rgb).reshape(-1), (depth - gt_depth) / cfg.max_depth])
+        a = torch.cat([torch.full((3 * n,), 1.0 / (3 * n)), torch.full((n,), cfg.w_depth / n)])
+        return r, a
+
+    def optimise_lm(self, render: RenderFn, gt_rgb: torch.Tensor, gt_depth: torch.Tensor, pix: torch.Tensor,
+                    pose_init: Float[torch.Tensor, "3"]) -> tuple[torch.Tensor, float, TrackInfo]:
+        """Levenberg-Marquardt (IRLS for the L1 loss) on the pose from ``pose_init``; returns (lowest-loss pose, its
+        loss, info). Each iteration: forward-difference Jacobian (3 renders), one damped Gauss-Newton step, one render
+        to accept (loss fell: damping halved) or reject it (damping x4)."""
+        cfg = self.cfg
+        h = torch.tensor(cfg.fd_step, dtype=pose_init.dtype)
+        cap = torch.tensor(cfg.lm_max_step, dtype=torch.float64)
+        pose = pose_init.detach().clone()
+        r, a = self._residuals(render, pose, pix, gt_rgb, gt_depth)
+        loss = float((a * r.abs()).sum())
+        losses, best_i, lam = [loss], 0, cfg.lm_damping
+        for i in range(cfg.iterations):
+            J = torch.stack([(self._residuals(render, pose + h[k] * torch.eye(3, dtype=pose.dtype)[k], pix, gt_rgb,
+                                              gt_depth)[0] - r) / h[k] for k in range(3)], 1).double()  # (4N, 3)
+            w = (a / r.abs().clamp_min(cfg.irls_eps)).double()  # (4N,)
+            H = J.T @ (w[:, None] * J)  # (3, 3)
+            g = J.T @ (w * r.double())  # (3,)
+            step = -torch.linalg.solve(H + lam * torch.diag(H.diagonal().clamp_min(1e-12)), g)
+            step = torch.maximum(torch.minimum(step, cap), -cap).to(pose.dtype)
+            r_new, _ = self._residuals(render, pose + step, pix, gt_rgb, gt_depth)
+            loss_new = float((a * r_new.abs()).sum())
+            losses.append(loss_new)
+            if loss_new < loss:
+                pose, r, loss, best_i, lam = pose + step, r_new, loss_new, i + 1, lam * 0.5
+            else:
+                lam *= 4.0
+        init_loss = losses[0]
+        if cfg.min_gain > 0 and loss > (1.0 - cfg.min_gain) * init_loss:
+            pose, loss, best_i = pose_init.clone(), init_loss, 0
+        if cfg.blend != 1.0:
+            pose = pose_init + cfg.blend * (pose - pose_init)
+        return pose, loss, TrackInfo(False, init_loss, best_i, losses)
+
     def optimise(self, render: RenderFn, gt_rgb: torch.Tensor, gt_depth: torch.Tensor, pix: torch.Tensor,
                  pose_init: Float[torch.Tensor, "3"]) -> tuple[torch.Tensor, float, TrackInfo]:
-        """Adam on the pose from ``pose_init``; returns (lowest-loss pose, its loss, info)."""
+        """Adam (or LM, ``optimizer="lm"``) on the pose from ``pose_init``; returns (lowest-loss pose, its loss,
+        info)."""
         cfg = self.cfg
+        if cfg.optimizer == "lm":
+            return self.optimise_lm(render, gt_rgb, gt_depth, pix, pose_init)
         scan_losses: list[float] = []
         if cfg.yaw_scan_deg:
             offsets = [0.0] + [sgn * np.deg2rad(deg) for deg in cfg.yaw_scan_deg for sgn in (1.0, -1.0)]
@@ -192,7 +264,7 @@ class Tracker:
             pose_init = cands[int(np.argmin(scan_losses))]
         scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
         theta = torch.zeros(3, requires_grad=True)
-        opt = torch.optim.Adam([theta], lr=cfg.lr)
+        opt = torch.optim.Adam([theta], lr=cfg.lr, betas=cfg.adam_betas)
         sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.iterations, 1))
                  if cfg.lr_schedule == "cosine" else None)
         best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []

@@ -107,6 +107,50 @@ def test_tail_mean_keeps_the_mean_of_the_last_iterates_and_recovers_the_pose():
             Tracker(None, TrackerConfig(**bad)).optimise(room_render, gt_rgb[:10], gt_depth[:10], all_pix[:10], init)
 
 
+def test_adam_betas_reach_the_optimiser():
+    """With betas (0, 0) Adam's step is exactly lr * sign(gradient) per parameter (yaw: times yaw_scale)."""
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    tracker = Tracker(None, TrackerConfig(iterations=4, lr=0.01, yaw_scale=0.5, adam_betas=(0.0, 0.0)))
+    pix = tracker.sample_pixels(gt_depth.view(32, 32))
+    trail = []
+
+    def render(pose, idx):
+        trail.append(pose.detach().clone())
+        return room_render(pose, idx)
+
+    tracker.optimise(render, gt_rgb[pix], gt_depth[pix], pix, true + torch.tensor([0.1, -0.1, 0.05]))
+    steps = torch.stack([b - a for a, b in zip(trail[:-1], trail[1:])]).abs()  # (4, 3)
+    assert torch.allclose(steps, torch.tensor([0.01, 0.01, 0.005]).expand(4, 3), atol=1e-6)
+
+
+def test_levenberg_marquardt_recovers_the_pose_and_stays_put_at_the_true_one():
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    rng = np.random.default_rng(1)
+    tracker = Tracker(None, TrackerConfig(optimizer="lm", iterations=8))
+    pix = tracker.sample_pixels(gt_depth.view(32, 32))
+    for _ in range(4):
+        dxz = rng.normal(size=2)
+        init = true + torch.tensor([*(0.1 * dxz / np.linalg.norm(dxz)), math.radians(3.0) * rng.choice([-1, 1])],
+                                   dtype=torch.float32)
+        pose, loss, info = tracker.optimise(room_render, gt_rgb[pix], gt_depth[pix], pix, init)
+        assert float(torch.linalg.norm(pose[:2] - true[:2])) < 0.2 * float(torch.linalg.norm(init[:2] - true[:2]))
+        assert abs(float(pose[2] - true[2])) < math.radians(0.6)
+        assert len(info.losses) == 9 and loss == min(info.losses) <= info.init_loss
+        assert loss == pytest.approx(float(photometric_loss(*room_render(pose, pix), gt_rgb[pix], gt_depth[pix],
+                                                            1.0, 10.0)), rel=1e-4)
+    # from the true pose the damped Gauss-Newton step is (almost) nothing: no fixed-size jitter
+    pose, _, _ = tracker.optimise(room_render, gt_rgb[pix], gt_depth[pix], pix, true.clone())
+    assert float(torch.linalg.norm(pose[:2] - true[:2])) < 1e-3 and abs(float(pose[2] - true[2])) < 1e-3
+    with pytest.raises(ValueError, match="optimizer"):
+        TrackerConfig(optimizer="sgd")
+    with pytest.raises(ValueError, match="lm"):
+        TrackerConfig(optimizer="lm", trim=0.2)
+
+
 def test_tracker_keeps_initial_pose_when_it_is_best():
     true = torch.tensor([0.0, 0.0, 0.0])
     pix = torch.arange(0, 32 * 32, 5)
