@@ -99,7 +99,7 @@ LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib
                                     "calib_motions": ("forward", "left", "right"),
                                     "calib_axes": ("forward", "left", "yaw"),
                                     "lr_schedule": "constant", "select": "best", "tail": 5,
-                                    "adam_betas": TrackerConfig.adam_betas, "optimizer": "adam", "fd_step": TrackerConfig.fd_step,
+                                    "agent_frame": False, "side_scale": 1.0, "adam_betas": TrackerConfig.adam_betas, "optimizer": "adam", "fd_step": TrackerConfig.fd_step,
                                     "lm_damping": TrackerConfig.lm_damping, "lm_max_step": TrackerConfig.lm_max_step,
                                     "irls_eps": TrackerConfig.irls_eps}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""
@@ -214,6 +214,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--select", choices=["best", "tail_mean"], default=TrackerConfig.select,
                     help="pose kept per frame: the lowest-loss iterate or the mean of the last --tail iterates")
     ap.add_argument("--tail", type=int, default=TrackerConfig.tail, help="iterates averaged by --select tail_mean")
+    ap.add_argument("--agent-frame", action=argparse.BooleanOptionalAction, default=TrackerConfig.agent_frame,
+                    help="optimise the translation as (forward, left) of the odometry pose instead of map (x, z)")
+    ap.add_argument("--side-scale", type=float, default=TrackerConfig.side_scale,
+                    help="with --agent-frame: sideways step scale")
     ap.add_argument("--adam-betas", type=float, nargs=2, default=list(TrackerConfig.adam_betas),
                     help="Adam's moment decay rates")
     ap.add_argument("--optimizer", choices=["adam", "lm"], default=TrackerConfig.optimizer,
@@ -241,6 +245,7 @@ def main(argv: list[str] | None = None) -> dict:
                                       calib_prior_steps=a.calib_prior_steps,
                                       calib_motions=tuple(a.calib_motions), calib_axes=tuple(a.calib_axes),
                                       lr_schedule=a.lr_schedule, select=a.select, tail=a.tail,
+                                      agent_frame=a.agent_frame, side_scale=a.side_scale,
                                       adam_betas=(a.adam_betas[0], a.adam_betas[1]),
                                       optimizer=a.optimizer, lm_damping=a.lm_damping,
                                       fd_step=(a.fd_step[0], a.fd_step[1], math.radians(a.fd_step[2]))))

@@ -93,6 +93,13 @@ class TrackerConfig:
     (ATE 0.333 m with ``tail=5`` against 0.322 m; LOCALIZER_CARD.md)."""
     tail: int = 5
     """Iterates averaged by ``select="tail_mean"`` (the final one included)."""
+    agent_frame: bool = False
+    """Optimise the translation in the odometry pose's own frame (forward, left) instead of the map's (x, z): Adam
+    normalises each parameter's step separately, so this aligns its ~lr steps with the odometry's error axes (the
+    sideways error of a turn, 2 cm, is one parameter instead of a mix of two). Measured the same on 16 val trajectories
+    (ATE 0.320 against 0.322 m; ``side_scale`` 2: 0.329; LOCALIZER_CARD.md)."""
+    side_scale: float = 1.0
+    """With ``agent_frame``: left = side_scale * the optimised parameter (a larger sideways reach)."""
     adam_betas: tuple[float, float] = (0.9, 0.999)
     """Adam's moment decay rates (torch's defaults); a lower first one turns the step around sooner after it passes
     the minimum. ``(0.5, 0.999)`` measured the same on 16 val trajectories (ATE 0.326 against 0.322 m)."""
@@ -262,7 +269,12 @@ class Tracker:
                                                         cfg.trim))
                                for p in cands]
             pose_init = cands[int(np.argmin(scan_losses))]
-        scale = torch.tensor([1.0, 1.0, cfg.yaw_scale])
+        if cfg.agent_frame:  # columns: d(x, z, yaw) / d(forward, left, yaw) at the odometry pose (Pose2D conventions)
+            c, s = math.cos(float(pose_init[2])), math.sin(float(pose_init[2]))
+            basis = torch.tensor([[-s, -c * cfg.side_scale, 0.0], [-c, s * cfg.side_scale, 0.0],
+                                  [0.0, 0.0, cfg.yaw_scale]], dtype=pose_init.dtype)
+        else:
+            basis = torch.diag(torch.tensor([1.0, 1.0, cfg.yaw_scale], dtype=pose_init.dtype))
         theta = torch.zeros(3, requires_grad=True)
         opt = torch.optim.Adam([theta], lr=cfg.lr, betas=cfg.adam_betas)
         sched = (torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(cfg.iterations, 1))
@@ -270,7 +282,7 @@ class Tracker:
         best_pose, best_loss, best_i, losses = pose_init.clone(), float("inf"), 0, []
         tail: list[torch.Tensor] = []  # the last ``cfg.tail`` iterates, (3,) each
         for i in range(cfg.iterations + 1):
-            pose = pose_init + scale * theta
+            pose = pose_init + basis @ theta
             last = i == cfg.iterations
             tail = (tail + [pose.detach().clone()])[-cfg.tail:]
             with torch.set_grad_enabled(not last):

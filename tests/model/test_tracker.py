@@ -125,6 +125,33 @@ def test_adam_betas_reach_the_optimiser():
     assert torch.allclose(steps, torch.tensor([0.01, 0.01, 0.005]).expand(4, 3), atol=1e-6)
 
 
+def test_agent_frame_steps_along_the_odometry_poses_forward_and_left_axes():
+    """agent_frame: Adam's sign-sized steps are lr along forward and side_scale * lr along left of the start pose."""
+    true = torch.tensor([0.3, -0.2, 0.4])
+    all_pix = torch.arange(32 * 32)
+    gt_rgb, gt_depth = room_render(true, all_pix)
+    init = true + torch.tensor([0.1, -0.1, 0.05])
+    tracker = Tracker(None, TrackerConfig(iterations=4, lr=0.01, agent_frame=True, side_scale=2.0,
+                                          adam_betas=(0.0, 0.0)))
+    pix = tracker.sample_pixels(gt_depth.view(32, 32))
+    trail = []
+
+    def render(pose, idx):
+        trail.append(pose.detach().clone())
+        return room_render(pose, idx)
+
+    tracker.optimise(render, gt_rgb[pix], gt_depth[pix], pix, init)
+    start = Pose2D(*map(float, init))
+    for a, b in zip(trail[:-1], trail[1:]):
+        forward, left, dyaw = Pose2D(float(b[0]), float(b[1]), float(init[2])).relative_to(
+            Pose2D(float(a[0]), float(a[1]), start.yaw)).to_odometry()
+        assert abs(forward) == pytest.approx(0.01, abs=1e-5) and abs(left) == pytest.approx(0.02, abs=1e-5)
+        assert abs(float(b[2] - a[2])) == pytest.approx(0.01, abs=1e-5)
+    tracker = Tracker(None, TrackerConfig(iterations=30, lr=0.02, agent_frame=True))
+    pose, _, _ = tracker.optimise(room_render, gt_rgb[pix], gt_depth[pix], pix, init)
+    assert float(torch.linalg.norm(pose[:2] - true[:2])) < 0.5 * float(torch.linalg.norm(init[:2] - true[:2]))
+
+
 def test_levenberg_marquardt_recovers_the_pose_and_stays_put_at_the_true_one():
     true = torch.tensor([0.3, -0.2, 0.4])
     all_pix = torch.arange(32 * 32)
