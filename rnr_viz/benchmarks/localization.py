@@ -20,6 +20,7 @@ Recall at 0.25 / 0.5 / 1 m of the position, heading within 20 deg, ms per query.
 import argparse
 import math
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import cv2
@@ -30,7 +31,8 @@ from rnr_viz.benchmarks._locbench import FIG_DIR, TrajectoryCase, build_case, ex
 from rnr_viz.benchmarks.common import format_table, save_results
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.model.localizer import Localizer, localize
-from rnr_viz.model.rnr_map import RNRMap
+from rnr_viz.model.rnr_map import MapState, RNRMap
+from rnr_viz.model.verify import VerifyConfig, verify_peaks
 from rnr_viz.training.loc_data import yaw_error
 
 
@@ -57,6 +59,19 @@ def run_floc(loc: Localizer, model: RNRMap, case: TrajectoryCase, rgb: np.ndarra
     return {"err": float(np.hypot(res.xz[0] - true[0], res.xz[1] - true[1])), "ms": ms,
             "yaw_err": float(yaw_error(res.yaw, true[2])), "yaw_err_corr": float(yaw_error(res.yaw_corr, true[2])),
             "heat": res.heatmap, "pred_rc": res.cell, "true_rc": true[[1, 0]] / 0.25 + case.counts.shape[0] // 2}
+
+
+def run_verified(loc: Localizer, model: RNRMap, case: TrajectoryCase, qi: int, cfg: VerifyConfig) -> dict:
+    """F_loc and then render verification of its peaks (:func:`verify_peaks`) for one query; ms for both."""
+    r = torch.from_numpy(case.rgb[qi]).permute(2, 0, 1).float() / 255.0
+    d = torch.from_numpy(case.depth[qi])
+    t0 = time.perf_counter()
+    res = localize(loc, model, case.latents, case.counts, r, d)
+    v = verify_peaks(model, MapState(case.latents, case.counts), res, r, d, cfg)
+    ms = (time.perf_counter() - t0) * 1e3
+    true = case.poses[qi]
+    return {"err": float(np.hypot(v.xz[0] - true[0], v.xz[1] - true[1])), "ms": ms,
+            "yaw_err": float(yaw_error(v.yaw, true[2])), "peak": v.peak}
 
 
 @torch.no_grad()
@@ -160,6 +175,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--no-baselines", action="store_true")
     ap.add_argument("--bf16", action="store_true",
                     help="also run F_loc with the opt-in bfloat16 query encoder and U-Nets (same queries, same run)")
+    ap.add_argument("--verify-peaks", type=int, default=VerifyConfig.peaks,
+                    help="also run F_loc + render verification of this many heatmap peaks (0: off)")
+    ap.add_argument("--verify-res", type=int, default=VerifyConfig.resolution,
+                    help="render verification image size (0: sampled full-resolution pixels)")
+    ap.add_argument("--verify-margin", type=float, default=VerifyConfig.margin,
+                    help="another peak replaces the first only when its loss is this fraction lower")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
@@ -177,6 +198,16 @@ def main(argv: list[str] | None = None) -> dict:
         recs16 = [run_floc(loc, model, case, case.rgb[qi], case.depth[qi], qi, bf16=True) for case, qi in case_of]
         rows += floc_rows(f"F_loc ({a.variant}, bf16", recs16)
         same_cell = float(np.mean([tuple(x["pred_rc"]) == tuple(y["pred_rc"]) for x, y in zip(recs, recs16)]))
+    verified = None
+    if a.verify_peaks > 0:
+        vcfg = VerifyConfig(peaks=a.verify_peaks, resolution=a.verify_res, margin=a.verify_margin, seed=a.seed)
+        ver = [run_verified(loc, model, case, qi, vcfg) for case, qi in case_of]
+        name = (f"F_loc ({a.variant}) + render verification ({vcfg.peaks} peaks x {len(vcfg.yaw_offsets_deg)} "
+                f"headings, {vcfg.resolution or vcfg.pixels} {'px image' if vcfg.resolution else 'pixels'})")
+        rows.append(recall_rows(name, np.array([v["err"] for v in ver]), np.array([v["yaw_err"] for v in ver]),
+                                float(np.median([v["ms"] for v in ver]))))
+        verified = {"config": asdict(vcfg), "other_peak_chosen": float(np.mean([v["peak"] > 0 for v in ver])),
+                    "mean_ms": float(np.mean([v["ms"] for v in ver]))}
     if not a.no_baselines:
         rows += _baselines(model, cases, a.rc_queries, a.rc_res)
     fig = example_figure(pick_examples(recs, case_of), Path(a.figure_dir) / f"localization_{a.variant}.png",
@@ -186,7 +217,7 @@ def main(argv: list[str] | None = None) -> dict:
         table += f"\nbf16 rows: the same argmax cell as float32 for {100 * same_cell:.1f} % of the queries"
     extra = {"query_cell_observed": float(np.mean([c.counts[int(round(r["true_rc"][0])), int(round(r["true_rc"][1]))]
                                                     > 0 for r, (c, _) in zip(recs, case_of)])),
-             "figure": str(fig), "bf16_same_cell_as_float32": same_cell}
+             "figure": str(fig), "bf16_same_cell_as_float32": same_cell, "verification": verified}
     save_results(f"localization_{a.variant}", {**vars(a), **weights}, {"rows": rows, **extra}, table,
                  a.results_dir)
     return {"rows": rows, **extra}

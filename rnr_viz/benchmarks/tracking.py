@@ -99,7 +99,8 @@ LATER_OPTIONS: dict[str, object] = {"trim": 0.0, "self_calibrate": False, "calib
                                     "calib_motions": ("forward", "left", "right"),
                                     "calib_axes": ("forward", "left", "yaw"),
                                     "lr_schedule": "constant", "select": "best", "tail": 5,
-                                    "agent_frame": False, "side_scale": 1.0, "adam_betas": TrackerConfig.adam_betas, "optimizer": "adam", "fd_step": TrackerConfig.fd_step,
+                                    "agent_frame": False, "side_scale": 1.0, "adam_betas": TrackerConfig.adam_betas,
+                                    "optimizer": "adam", "fd_step": TrackerConfig.fd_step,
                                     "lm_damping": TrackerConfig.lm_damping, "lm_max_step": TrackerConfig.lm_max_step,
                                     "irls_eps": TrackerConfig.irls_eps}
 """TrackerConfig fields added after tracking parts were first saved, with their defaults."""

@@ -412,6 +412,8 @@ class LocalizationResult:
     """Heading from the heading head, radians (map frame)."""
     yaw_corr: float
     """Heading of the best rotation channel at the argmax cell, radians."""
+    rotation_scores: Float[np.ndarray, "R Hm Wm"] | None = None
+    """F_loc's correlation per query rotation r (heading r * 2 pi / R) and cell (:class:`LocalizerOutput` ``corr``)."""
 
 
 @torch.no_grad()
@@ -433,4 +435,4 @@ def localize(
     d = decode(out, m.cell_size)
     return LocalizationResult(out.log_heatmap[0].exp().numpy(), (int(d["cell"][0, 0]), int(d["cell"][0, 1])),
                               (float(d["xz"][0, 0]), float(d["xz"][0, 1])), float(d["yaw"][0]),
-                              float(d["yaw_corr"][0]))
+                              float(d["yaw_corr"][0]), out.corr[0].float().numpy())
