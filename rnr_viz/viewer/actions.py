@@ -343,8 +343,10 @@ def localize_query(self: "RnrVizApp", client: viser.ClientHandle | None) -> None
         self.images.query_heatmap.image = heatmap_rgb(result.heatmap, observed)
         scene_nodes.draw_frustum(self.server, scene_nodes.QUERY_FRUSTUM, st.camera_matrix(pose_world),
                                  st.sim.intrinsics, q.rgb, color=scene_nodes.QUERY_COLOR, scale=0.35)
+        checked = (f" (heatmap peak {result.peak + 1}, chosen by rendering the map from each peak)" if result.peak
+                   else "")
         self.query.status.content = (f"**Localized** in {1e3 * result.seconds:.0f} ms at x {pose_world.x:.2f}, "
-                                     f"z {pose_world.z:.2f} m, yaw {math.degrees(pose_world.yaw):+.0f}°")
+                                     f"z {pose_world.z:.2f} m, yaw {math.degrees(pose_world.yaw):+.0f}°{checked}")
         st.query.result = result  # last: whoever sees the result also sees its panel (the UI tests poll on it)
         with self.server.atomic():
             self._draw_locked(full=True)

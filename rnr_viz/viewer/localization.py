@@ -35,16 +35,22 @@ class LocalizationResult:
     cell: tuple[int, int]
     """(row, col) of the heatmap's argmax."""
     pose_map: Pose2D
-    """Predicted camera pose in the map frame (argmax cell centre, heading head's bin centre)."""
+    """Predicted camera pose in the map frame: with render verification the chosen peak's position and heading
+    (:func:`rnr_viz.model.verify.verify_peaks`), else the argmax's sub-cell position and the heading head's bin."""
     seconds: float
+    peak: int = 0
+    """Rank of the heatmap peak the render verification chose (0 = F_loc's own argmax)."""
 
 
 class QueryLocalizer:
     """F_loc on the viewer's map for one RGB-D query: a thin wrapper of :func:`rnr_viz.model.localizer.localize`."""
 
-    def __init__(self, model: RNRMap, localizer: torch.nn.Module) -> None:
+    def __init__(self, model: RNRMap, localizer: torch.nn.Module, verify: bool = True) -> None:
         self.model = model.eval()
         self.localizer = localizer.eval()
+        self.verify = verify
+        """Render-verify the heatmap's 3 highest peaks (default settings of ``rnr_viz.model.verify``): on the test
+        split recall at 0.5 / 1 m 89.8 / 96.9 % against 86.9 / 94.4 % for the argmax, ~55 ms more per query."""
 
     def localize(self, state: MapState, rgb: np.ndarray, depth: np.ndarray, K: Intrinsics) -> LocalizationResult:
         """Localize an RGB (uint8 H W 3) + z-depth (metres) query on ``state`` (``K`` must be the query's camera).
@@ -61,7 +67,13 @@ class QueryLocalizer:
         depth_t = torch.from_numpy(np.array(depth, dtype=np.float32))
         res = localize(self.localizer, self.model, state.latents, state.counts, rgb_t, depth_t)
         heat = np.nan_to_num(res.heatmap, nan=0.0).astype(np.float32)
-        return LocalizationResult(heat, res.cell, Pose2D(res.xz[0], res.xz[1], res.yaw), time.perf_counter() - t0)
+        pose, peak = Pose2D(res.xz[0], res.xz[1], res.yaw), 0
+        if self.verify:
+            from rnr_viz.model.verify import verify_peaks
+
+            v = verify_peaks(self.model, state, res, rgb_t, depth_t)
+            pose, peak = Pose2D(v.xz[0], v.xz[1], v.yaw), v.peak
+        return LocalizationResult(heat, res.cell, pose, time.perf_counter() - t0, peak)
 
 
 def load_query_localizer(model: RNRMap, path: Path | None = None) -> tuple[QueryLocalizer | None, str]:

@@ -15,6 +15,7 @@ from rnr_viz.scene.types import Action, SceneMesh
 from rnr_viz.viewer import scene_nodes
 from rnr_viz.viewer.app import AppConfig, build_app, main
 from rnr_viz.viewer.controller import RnrVizApp
+from rnr_viz.viewer.localization import QueryLocalizer
 from rnr_viz.viewer.mesh_view import ceiling_mask, scene_to_glbs
 from rnr_viz.viewer.query_image import encode_png
 from rnr_viz.viewer.scenes import SceneFileError
@@ -188,6 +189,7 @@ def test_query_upload_localizes_and_bad_uploads_notify(app: RnrVizApp) -> None:
     app.upload_query("q.png", _rgbd_png(app), None)
     assert app.state.query.result is not None
     assert app.state.query.result.heatmap.shape == (128, 128)
+    assert 0 <= app.state.query.result.peak < 3 and "**Localized**" in app.query.status.content
     assert not np.array_equal(app.images.query_heatmap.image, before)
     app.upload_query("notes.txt", b"hello", None)
     assert app.notifications[-1][0] == "Query image rejected"
@@ -330,3 +332,18 @@ def test_compile_flag_compiles_the_field_in_the_background(box_room: SceneMesh, 
         assert any("compiling the decoder field" in n for n in a.notes)
     finally:
         a.stop()
+
+
+def test_query_localizer_verifies_the_heatmaps_peaks_by_rendering(app: RnrVizApp) -> None:
+    """The app's localizer render-checks F_loc's peaks; without the check it returns the argmax's position."""
+    for _ in range(3):
+        app.act(Action.TURN_LEFT)
+    rgb, depth = app.state.sim.observe(FREE_START)
+    state, K = app.state.session.mapper.state, app.state.sim.intrinsics
+    assert app.localizer.verify
+    checked = app.localizer.localize(state, rgb, depth, K)
+    plain = QueryLocalizer(app.localizer.model, app.localizer.localizer, verify=False).localize(state, rgb, depth, K)
+    assert plain.peak == 0 and 0 <= checked.peak < 3
+    np.testing.assert_array_equal(checked.heatmap, plain.heatmap)
+    if checked.peak == 0:  # the argmax kept: the same position (the heading comes from its best rotation)
+        assert (checked.pose_map.x, checked.pose_map.z) == pytest.approx((plain.pose_map.x, plain.pose_map.z))
