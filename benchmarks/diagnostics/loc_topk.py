@@ -14,21 +14,9 @@ import torch
 from rnr_viz.benchmarks._locbench import load_models
 from rnr_viz.benchmarks.localization import make_cases, run_floc
 from rnr_viz.model.localizer import PEAK_RADIUS, subcell_peak
+from rnr_viz.model.verify import heatmap_peaks
 
 torch.set_num_threads(1)
-
-
-def peaks(heat: np.ndarray, k: int, nms: int) -> list[tuple[int, int]]:
-    """The ``k`` highest cells of ``heat`` (H, W), each suppressing its (2 nms + 1)^2 window."""
-    h = heat.copy()
-    out = []
-    for _ in range(k):
-        r, c = np.unravel_index(int(np.argmax(h)), h.shape)
-        if h[r, c] <= 0:
-            break
-        out.append((int(r), int(c)))
-        h[max(r - nms, 0): r + nms + 1, max(c - nms, 0): c + nms + 1] = 0.0
-    return out
 
 
 def main() -> None:
@@ -43,7 +31,7 @@ def main() -> None:
         for qi in case.q_idx:
             out = run_floc(loc, model, case, case.rgb[qi], case.depth[qi], int(qi))
             heat, true = out["heat"], np.asarray(out["true_rc"], dtype=float)
-            ps = peaks(heat, max(ks), nms)
+            ps = heatmap_peaks(heat, max(ks), nms)
             e = []
             for r, c in ps:
                 rc = subcell_peak(torch.from_numpy(heat)[None], torch.tensor([r]), torch.tensor([c]), PEAK_RADIUS)
