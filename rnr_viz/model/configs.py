@@ -94,6 +94,13 @@ class DecoderConfig:
     column, which the column's own latent averages with the wall's."""
     context_width: int = 64
     """Hidden channels of the context convolutions."""
+    context2_layers: int = 0
+    """A second context stage after the first (0 = none): the same residual block of ``context2_layers`` 3x3
+    convolutions, dilated by ``context2_dilation`` and zero-initialised, so a decoder fine-tuned from one with the
+    first stage starts exactly where that one was; 2 layers dilated 2 widen the cells a sample sees from 5 x 5 to
+    13 x 13."""
+    context2_dilation: int = 2
+    """Dilation of the second context stage's convolutions."""
     latent_to_mlp: bool = False
     """Concatenate the interpolated latent to the MLP's input (besides modulating its layers): the first layer then
     reads the latent linearly instead of only through the modulation of the position encoding."""

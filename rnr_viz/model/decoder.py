@@ -9,7 +9,9 @@ composited over a grey background. Samples whose nearest cell is unobserved (cou
 density 0 and are never evaluated, so unobserved space renders empty (grey, opacity 0, depth 0).
 
 Optional (``DecoderConfig``): ``context_layers`` 3x3 convolutions over the latent map before the lookup
-(:class:`LatentContext`, the shipped weights use 2), ``latent_to_mlp`` / ``latent_to_head`` direct latent paths.
+(:class:`LatentContext`, the shipped weights use 2) and a second, dilated stage after it (``context2_layers``; the
+shipped weights use 2 dilated by 2: a sample sees 13 x 13 cells), ``latent_to_mlp`` / ``latent_to_head`` direct
+latent paths.
 
 Speed choices (measured, see MODEL_CARD.md): few samples (32 stratified over [0.1, 8] m), a narrow MLP, all samples
 of all rays in one batch per marching group, rays that saturated (transmittance < 1e-3) dropped from later groups,
@@ -136,13 +138,14 @@ class LatentContext(nn.Module):
     """``latent + convs(cat(latent, observed))`` on observed cells (zero elsewhere), computed on the observed
     cells' bounding box grown by the receptive field; the last conv starts at zero (identity at initialisation)."""
 
-    def __init__(self, latent_dim: int, width: int, layers: int) -> None:
+    def __init__(self, latent_dim: int, width: int, layers: int, dilation: int = 1) -> None:
         super().__init__()
         dims = [latent_dim + 1] + [width] * (layers - 1) + [latent_dim]
-        self.convs = nn.ModuleList(nn.Conv2d(i, o, 3, padding=1) for i, o in zip(dims[:-1], dims[1:]))
+        self.convs = nn.ModuleList(nn.Conv2d(i, o, 3, padding=dilation, dilation=dilation)
+                                   for i, o in zip(dims[:-1], dims[1:]))
         nn.init.zeros_(self.convs[-1].weight)
         nn.init.zeros_(self.convs[-1].bias)
-        self.margin = layers
+        self.margin = layers * dilation
 
     def forward(self, latent_map: Float[torch.Tensor, "D Hm Wm"], observed: Float[torch.Tensor, "Hm Wm"]
                 ) -> Float[torch.Tensor, "D Hm Wm"]:
@@ -178,6 +181,8 @@ class LatentRenderer(nn.Module):
             nn.Linear(self.acc_dim + dir_dim, cfg.head_hidden), nn.ReLU(), nn.Linear(cfg.head_hidden, 3)
         )
         self.context = LatentContext(cfg.latent_dim, cfg.context_width, cfg.context_layers) if cfg.context_layers else None
+        self.context2 = (LatentContext(cfg.latent_dim, cfg.context_width, cfg.context2_layers, cfg.context2_dilation)
+                         if cfg.context2_layers else None)
         self._compiled_field = None  # set by compile_field()
 
     def prepare(self, latent_map: Float[torch.Tensor, "D Hm Wm"], count: Float[torch.Tensor, "Hm Wm"]) -> PreparedMap:
@@ -187,6 +192,8 @@ class LatentRenderer(nn.Module):
                              f"{tuple(latent_map.shape)}, {tuple(count.shape)}")
         if self.context is not None:
             latent_map = self.context(latent_map, count > 0)
+        if self.context2 is not None:
+            latent_map = self.context2(latent_map, count > 0)
         table = latent_map.permute(1, 2, 0).reshape(Hm * Wm, D)
         return PreparedMap(table, (count > 0).reshape(-1), Hm, self.map_cfg.cell_size,
                            image=latent_map.unsqueeze(0))  # already the image layout: no second copy

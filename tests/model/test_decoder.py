@@ -222,3 +222,45 @@ def test_context_convolutions_start_as_the_plain_lookup_and_learn():
     assert torch.all(pm.table[~pm.observed] == 0)
     e_rgb, _, e_op = ctx.render_image(torch.randn(32, 32, 32), torch.zeros(32, 32), T, K)
     assert torch.all(e_op == 0)
+
+
+def test_second_context_stage_starts_as_the_first_and_sees_13_cells():
+    one = _renderer(context_layers=2, context_width=16)
+    two = _renderer(context_layers=2, context_width=16, context2_layers=2, context2_dilation=2)
+    missing, unexpected = two.load_state_dict(one.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("context2.") for k in missing)
+    with torch.no_grad():  # give the first stage some effect, identical in both
+        for a, b in zip(one.context.convs, two.context.convs):
+            a.weight.normal_(0.0, 0.1)
+            b.weight.copy_(a.weight)
+    lat, cnt = _room_map()
+    with torch.no_grad():
+        assert torch.allclose(one.prepare(lat, cnt).table, two.prepare(lat, cnt).table, atol=1e-6)
+    assert two.context2.margin == 4
+    with torch.no_grad():  # receptive field: 2 dilated layers reach 4 cells on top of the first stage's 2
+        for c in two.context2.convs:
+            c.weight.normal_(0.0, 0.1)
+        base = two.prepare(lat, cnt).image[0]  # (D, Hm, Wm)
+        lat2 = lat.clone()
+        lat2[:, 10, 10] += 1.0
+        moved = (two.prepare(lat2, cnt).image[0] - base).abs().sum(0) > 1e-6  # (Hm, Wm)
+    rows, cols = moved.nonzero(as_tuple=True)
+    assert int((rows - 10).abs().max()) == 6 and int((cols - 10).abs().max()) == 6
+    # the bounding-box crop (observed cells + the margin) gives the same as convolving the whole map
+    cnt = torch.zeros_like(cnt)
+    cnt[13:19, 12:17] = 2.0
+    lat = lat * (cnt > 0)
+    with torch.no_grad():
+        full = two.context2.convs
+        m = (cnt > 0).float()
+        x = torch.cat([two.context(lat, cnt > 0), m[None]], 0)[None]
+        for i, conv in enumerate(full):
+            x = conv(x)
+            if i < len(full) - 1:
+                x = F.leaky_relu(x, 0.2)
+        want = (two.context(lat, cnt > 0) + x[0]) * m
+        assert torch.allclose(two.prepare(lat, cnt).image[0], want, atol=1e-5)
+    out = two.render_pixels(lat, cnt, pose2d_to_cam_torch(torch.tensor([0.1, 0.0, 0.3])), Intrinsics.from_hfov(8, 8),
+                            torch.arange(64))
+    out.rgb.sum().backward()
+    assert two.context2.convs[0].weight.grad.abs().sum() > 0
