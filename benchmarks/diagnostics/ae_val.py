@@ -5,17 +5,15 @@ the current ``cache/trajectories/val``), so checkpoints trained at different tim
 python benchmarks/diagnostics/ae_val.py WEIGHTS.pt [WEIGHTS.pt ...]"""
 import sys
 
-import numpy as np
 import torch
 
 from rnr_viz.model.rnr_map import load_checkpoint
-from rnr_viz.training.train_autoencoder import AutoencoderTrainConfig, make_sources, validate
+from rnr_viz.training.train_autoencoder import (AutoencoderTrainConfig, make_sources, validate,
+                                                 validation_batches)
 
 torch.set_num_threads(2)
 cfg = AutoencoderTrainConfig(source="scenes")
-_, val_src = make_sources(cfg)
-val_rng = np.random.default_rng(cfg.seed + 1_000_003)  # as train(): the same batches
-val_batches = [val_src.sample(1, val_rng) for _ in range(cfg.val_sequences)]
+val_batches = validation_batches(cfg, make_sources(cfg)[1])  # the batches train() validates on
 for path in sys.argv[1:]:
     m = validate(load_checkpoint(path).eval(), val_batches, cfg)
     print(f"{path}: val PSNR {m['val_psnr']:.3f} dB, depth MAE {m['val_depth_mae']:.4f} m")

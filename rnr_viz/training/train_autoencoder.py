@@ -213,6 +213,12 @@ def load_state(path: Path, model: RNRMap, opt: torch.optim.Optimizer, rng: np.ra
     return int(p["step"])
 
 
+def validation_batches(cfg: AutoencoderTrainConfig, val_src: BatchSource) -> list[Batch]:
+    """The run's fixed validation set: ``cfg.val_sequences`` single-sequence batches drawn with a seed of their own."""
+    val_rng = np.random.default_rng(cfg.seed + 1_000_003)
+    return [val_src.sample(1, val_rng) for _ in range(cfg.val_sequences)]
+
+
 def train(cfg: AutoencoderTrainConfig, sources: tuple[BatchSource, BatchSource] | None = None) -> dict[str, float]:
     """Run (or resume) training; returns the last validation metrics (or training metrics when never validated)."""
     torch.set_num_threads(cfg.threads)
@@ -227,8 +233,7 @@ def train(cfg: AutoencoderTrainConfig, sources: tuple[BatchSource, BatchSource] 
                    f"{len(init['fresh'])} fresh")
     opt = make_optimizer(model, cfg)
     train_src, val_src = sources or make_sources(cfg)
-    val_rng = np.random.default_rng(cfg.seed + 1_000_003)
-    val_batches = [val_src.sample(1, val_rng) for _ in range(cfg.val_sequences)] if cfg.val_every else []
+    val_batches = validation_batches(cfg, val_src) if cfg.val_every else []
     ckpt = out / "ckpt_latest.pt"
     step = load_state(ckpt, model, opt, rng, g, cfg) if cfg.resume and ckpt.is_file() else 0
     log_path = out / "log.jsonl"

@@ -17,6 +17,7 @@ from jaxtyping import Float
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import MapState, RNRMap
+from rnr_viz.model.verify import verify_peaks
 
 
 def default_localizer_path() -> Path:
@@ -69,8 +70,6 @@ class QueryLocalizer:
         heat = np.nan_to_num(res.heatmap, nan=0.0).astype(np.float32)
         pose, peak = Pose2D(res.xz[0], res.xz[1], res.yaw), 0
         if self.verify:
-            from rnr_viz.model.verify import verify_peaks
-
             v = verify_peaks(self.model, state, res, rgb_t, depth_t)
             pose, peak = Pose2D(v.xz[0], v.xz[1], v.yaw), v.peak
         return LocalizationResult(heat, res.cell, pose, time.perf_counter() - t0, peak)
