@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Literal, Protocol
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from rnr_viz.navigation.agent import NavAgentConfig
@@ -95,7 +95,7 @@ def _nav_agent(variant: str) -> Callable[[object, EvalConfig], Agent]:
         from rnr_viz.navigation.nav_factory import make_nav_agent
 
         return make_nav_agent(variant, cfg.weights, cfg.localizer_weights, cfg.stopper_weights, cfg.noise, cfg.seed,
-                              cfg=cfg.nav, look_weights=cfg.look_weights)
+                              cfg=replace(cfg.nav, episode_steps=cfg.max_steps), look_weights=cfg.look_weights)
 
     return make
 

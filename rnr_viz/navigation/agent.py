@@ -166,6 +166,31 @@ class NavAgentConfig:
     """With a tracker: learn the odometry's per-motion bias online from F_track's corrections and add it to each
     reported step before tracking (``rnr_viz.model.tracker.OdometryCalibrator``; tracking benchmark
     ``--self-calibrate``: worse there than without, 0.420 against 0.342 m ATE; not yet run in navigation)."""
+    episode_steps: int = 500
+    """The episode's step budget (the protocol's ``MAX_EPISODE_STEPS``; the agent knows it, as habitat-lab agents
+    know ``max_episode_steps``). Only the end game (``endgame_steps``) reads it."""
+    endgame_steps: int = 150
+    """Our addition, the **end game** (0 = off; measured, NAVIGATION.md: +4.0 points of curved SR on 150 test
+    episodes, 7 gained / 1 lost): at most this many countable actions before the episode's end the
+    agent may stop exploring and walk to its best guess of the goal (``endgame_target``: the place most of the
+    episode's accepted last-mile estimates agree on, rejected ones included), matching every step on the way (a
+    verified STOP still ends it as usual); it STOPs on arriving there (``endgame_radius``) or, in any mode, at the
+    last action that still counts (action ``episode_steps - 1``: NRNS success needs fewer than ``episode_steps``
+    actions). It starts when the actions left no longer exceed ``endgame_steps_per_m`` x the planned travel to the
+    guess + ``endgame_buffer`` (checked every ``explore_every`` steps), and within the last ``endgame_floor``
+    actions whenever there is a guess (then also the nav F_loc heatmap's smoothed peak when there is no estimate;
+    with no guess at all the agent explores on). Once started it stays on. An episode that runs out of steps fails
+    under both success rules, so the end game can only turn such episodes into successes; it can lose one only by
+    replacing exploration in the last steps. Traced: a timed-out test episode (``apt_3000_5``) held 7 estimates
+    within 0.02 m of its goal, rejected by the STOP checks, 4.3 m away when 60 actions were left."""
+    endgame_floor: int = 30
+    """Within this many last countable actions the end game is on whenever there is a guess."""
+    endgame_steps_per_m: float = 10.0
+    """Actions budgeted per metre of planned travel to the guess (forward steps are 0.25 m, plus turns)."""
+    endgame_buffer: int = 20
+    """Actions added to that budget."""
+    endgame_radius: float = 0.3
+    """The end game STOPs within this of its target, metres."""
     seed: int = 0
     """Seed of the recovery turns' direction choices."""
 
@@ -226,6 +251,9 @@ class RNRNavAgent:
         self.last_ok_step, self.last_ok_distance = -1, float("inf")
         self.verify_steps, self.verify_scan = 0, 0
         self.rejected: list[np.ndarray] = []
+        self.estimate_log: list[np.ndarray] = []  # every accepted last-mile estimate of the episode (end game)
+        self.endgame_dropped: list[np.ndarray] = []  # end-game targets found unreachable
+        self.endgame_on, self.endgame_checked = False, -10**9
         self.map_state = self.model.new_map()
         self.occ = OccupancyMap(self.cfg.occupancy)
         key = episode.episode_id.encode() if episode is not None else b""
@@ -305,7 +333,12 @@ class RNRNavAgent:
         tm["occupancy"] = (time.perf_counter() - t0) * 1e3
 
     def _decide(self, obs: Observation, tm: dict) -> Action:
-        if self._stopper_and_last_mile(obs, tm):
+        stop_now = self._stopper_and_last_mile(obs, tm)
+        if self._endgame() and self.t >= self.cfg.episode_steps - 2:  # the last action that still counts
+            self.view.mode = "endgame"
+            self.view.last_mile = "end game: STOP at the last counting step"
+            return Action.STOP
+        if stop_now:
             if self.fstop_run >= self.cfg.fstop_stop_steps:  # F_stop alone decided (our optional rule)
                 self.view.mode = "stop"
                 return Action.STOP
@@ -335,6 +368,8 @@ class RNRNavAgent:
         elif cand is not None and self._approach(cand):
             self.view.mode = "candidate"
             self._end_look()
+        elif self._endgame() and (guess := self.endgame_target()) is not None:
+            return self._endgame_step(guess, tm)
         else:
             action = self._look(tm)
             if action is not None:
@@ -342,6 +377,73 @@ class RNRNavAgent:
             self.view.mode = "explore"
             self._choose_target(tm)
         return self._follow(tm)
+
+    # ------------------------------------------------------------------------------------------------ end game
+    def _endgame(self) -> bool:
+        """Whether the end game is on (``endgame_steps``); latches once it starts."""
+        c = self.cfg
+        if c.endgame_steps <= 0:
+            return False
+        if self.endgame_on:
+            return True
+        left = c.episode_steps - 1 - self.t  # countable actions left, this one included
+        if left > c.endgame_steps:
+            return False
+        if left <= c.endgame_floor:
+            self.endgame_on = self.endgame_target() is not None or left <= 1
+            return self.endgame_on
+        if self.t - self.endgame_checked < c.explore_every:
+            return False
+        self.endgame_checked = self.t
+        guess = self.endgame_target(estimates_only=True)
+        if guess is not None and left <= c.endgame_steps_per_m * self._travel_to(guess) + c.endgame_buffer:
+            self.endgame_on = True
+        return self.endgame_on
+
+    def _travel_to(self, xz: np.ndarray) -> float:
+        """Planned travel from the agent to ``xz`` (metres at unit speed: unseen cells count 1 / unseen_speed);
+        inf when unreachable."""
+        field_, _, offset = self._field_to(xz)
+        a_rc = self.occ.xz_to_cell(self.pose.xz) - offset
+        return float(field_[a_rc[0], a_rc[1]])
+
+    def endgame_target(self, estimates_only: bool = False) -> np.ndarray | None:
+        """The best guess of the goal's position (map x-z): the mean of the largest group of the episode's accepted
+        estimates within ``vote.radius`` of one of them (latest first on ties); without estimates (and unless
+        ``estimates_only``) the latent heatmap's smoothed peak; None without either. Targets found unreachable are
+        skipped."""
+        r = self.cfg.vote.radius
+        reach = self.cfg.exploration.reach_radius
+
+        def usable(xz: np.ndarray) -> bool:
+            return all(np.linalg.norm(xz - q) >= reach for q in self.endgame_dropped)
+
+        if self.estimate_log:
+            pts = np.asarray(self.estimate_log)  # (N, 2)
+            near = np.linalg.norm(pts[:, None] - pts[None], axis=-1) <= r  # (N, N)
+            support = near.sum(1)
+            for i in sorted(range(len(pts)), key=lambda i: (-support[i], -i)):
+                guess = pts[near[i]].mean(0)
+                if usable(guess):
+                    return guess
+        if self.view.heatmap is not None and not estimates_only:
+            peak = self._heat_peak(self.view.heatmap)[0]
+            if usable(peak):
+                return peak
+        return None
+
+    def _endgame_step(self, guess: np.ndarray, tm: dict) -> Action:
+        """Walk to ``guess`` (``endgame_target``); STOP within ``endgame_radius`` of it."""
+        self.view.mode = "endgame"
+        if np.linalg.norm(guess - self.pose.xz) < self.cfg.endgame_radius:
+            self.view.last_mile = "end game: STOP at the best guess"
+            return Action.STOP
+        if self.target is None or not np.array_equal(self.target, guess):
+            self.target, self.target_since, self.plan_cache = guess, self.t, None
+        action = self._follow(tm)
+        if self.target is None:  # unreachable (``_follow`` dropped it): the next best guess from the next step
+            self.endgame_dropped.append(guess)
+        return action
 
     # ------------------------------------------------------------------------------------------------ latent look
     def _look(self, tm: dict) -> Action | None:
@@ -433,7 +535,7 @@ class RNRNavAgent:
         thr = c.stop_threshold if c.stop_threshold is not None else float(getattr(self.stop_prob_fn, "threshold", 0.5))
         periodic = c.match_every > 0 and self.t % c.match_every == 0
         gate = (self.goal_est is not None or p is None or p >= thr or periodic or self._candidate() is not None
-                or self.look is not None)
+                or self.look is not None or self._endgame())
         if not gate:
             self.view.last_mile = "inactive"  # not the stale outcome of a match made steps ago
             return False
@@ -441,7 +543,9 @@ class RNRNavAgent:
         res = self._match(obs)
         tm["last_mile"] = (time.perf_counter() - t0) * 1e3
         if res.ok:
-            self._take_estimate(goal_in_map(res, self.pose), goal_yaw_in_map(res, self.pose), res)
+            est = goal_in_map(res, self.pose)
+            self.estimate_log.append(est)
+            self._take_estimate(est, goal_yaw_in_map(res, self.pose), res)
         else:
             self.view.last_mile = res.reason
             if self.goal_est is not None:
@@ -458,7 +562,7 @@ class RNRNavAgent:
         """The keypoint estimate, else (``direct_align``) the direct alignment's."""
         self.match_ncc = None
         res = self._keypoint_match(obs)
-        pending = self.goal_est is not None or self._candidate() is not None
+        pending = self.goal_est is not None or self._candidate() is not None or self._endgame()
         if res.ok or self.aligner is None or not (pending or self.t % max(1, self.cfg.direct_every) == 0):
             return res
         a = self.aligner.estimate(gray_image(obs.rgb), obs.depth)
@@ -642,13 +746,19 @@ class RNRNavAgent:
         if yaw is None:
             self.latent_peak = None
             return
+        xz, h = self._heat_peak(heat)
+        cs = self.model.cfg.map.cell_size
+        near = np.linalg.norm(cell_to_map_xz(np.indices(h.shape).transpose(1, 2, 0), h.shape[0], cs) - xz, axis=-1) <= 1.0
+        self.latent_peak = (xz, float(yaw), float(h[near].sum()), self.t)
+
+    def _heat_peak(self, heat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The heatmap's peak after smoothing by ``exploration.latent_sigma`` (map x-z), and the heatmap with
+        non-finite cells zeroed (Hm, Wm)."""
         cs = self.model.cfg.map.cell_size
         h = np.nan_to_num(np.asarray(heat, np.float64), nan=0.0, neginf=0.0, posinf=0.0)
         hs = ndimage.gaussian_filter(h, self.cfg.exploration.latent_sigma / cs, mode="constant")
         rc = np.array(np.unravel_index(int(hs.argmax()), hs.shape))
-        xz = cell_to_map_xz(rc, hs.shape[0], cs)
-        near = np.linalg.norm(cell_to_map_xz(np.indices(h.shape).transpose(1, 2, 0), h.shape[0], cs) - xz, axis=-1) <= 1.0
-        self.latent_peak = (xz, float(yaw), float(h[near].sum()), self.t)
+        return cell_to_map_xz(rc, hs.shape[0], cs), h
 
     # ------------------------------------------------------------------------------------------------ following
     def _follow(self, tm: dict) -> Action:
@@ -697,22 +807,27 @@ class RNRNavAgent:
         tm["planning"] = (time.perf_counter() - t0) * 1e3
         return action
 
-    def _replan(self) -> dict:
+    def _field_to(self, target_xz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fast-marching arrival field from ``target_xz`` (snapped to the nearest traversable cell within 0.5 m) on
+        the planning window around the agent and the target, that window's speed map, and its (row, col) offset."""
         c = self.cfg
         s = c.occupancy.cell_size
-        r0, r1, c0, c1 = self._window([self.pose.xz, self.target])
+        r0, r1, c0, c1 = self._window([self.pose.xz, target_xz])
         self.view.occupancy = self.occ.state()
         state = self.view.occupancy[r0:r1, c0:c1]
         blocked = self.occ.blocked[r0:r1, c0:c1]
         speed = speed_map(state, s, c.planner, blocked)
-        g_rc = self.occ.xz_to_cell(self.target) - (r0, c0)
+        g_rc = self.occ.xz_to_cell(target_xz) - (r0, c0)
         g_rc = _nearest_traversable(speed > 0, g_rc, int(round(0.5 / s)))
-        field_ = arrival_field(speed, tuple(g_rc), s)
+        return arrival_field(speed, tuple(g_rc), s), speed, np.array([r0, c0])
+
+    def _replan(self) -> dict:
+        field_, speed, offset = self._field_to(self.target)
         trav = speed > 0
-        a_rc = self.occ.xz_to_cell(self.pose.xz) - (r0, c0)
+        a_rc = self.occ.xz_to_cell(self.pose.xz) - offset
         trav[a_rc[0], a_rc[1]] = True
         self.plan_cache = {"t": self.t, "target": self.target.copy(), "field": field_, "trav": trav,
-                           "offset": np.array([r0, c0])}
+                           "offset": offset}
         return self.plan_cache
 
     def _forward_free(self) -> bool:

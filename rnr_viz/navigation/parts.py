@@ -162,7 +162,8 @@ class AgentView:
     step: int = 0
     mode: str = "idle"
     """"spin", "explore", "candidate" (walking to an unconfirmed goal estimate), "last_mile", "verify" (checking a
-    goal estimate before STOP), "recover" or "stop"."""
+    goal estimate before STOP), "recover", "endgame" (walking to the best guess of the goal in the last
+    steps: ``NavAgentConfig.endgame_steps``) or "stop"."""
     action: int = -1
     pose: Pose2D = field(default_factory=Pose2D.identity)
     """Estimated agent pose in the map frame."""

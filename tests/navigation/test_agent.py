@@ -1,11 +1,13 @@
 """The RNR-Map navigation agent end to end in the box room (random-init RNR-Map, no F_loc), and its F_stop gate."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
+from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.model.stopper import Stopper
@@ -442,3 +444,72 @@ def test_self_calibrating_agent_learns_the_odometry_bias(setup, calibrate):
     assert n >= 20
     # a perfect tracker's corrections undo the sensor model's mean error on left turns (~2 cm sideways, 0.2 deg)
     np.testing.assert_allclose(agent.calibrator.bias("left"), -odometry_bias()["left"] * n / (n + 5.0), atol=2e-3)
+
+
+def test_endgame_walks_to_the_best_guess_and_stops_there(setup):
+    """One estimate at the goal early on, an unconfirmed candidate that expires: the agent explores on; in its last
+    ``endgame_steps`` it walks back to that estimate and STOPs there, within the step budget (both success rules).
+    Without the end game the same episode runs out of steps."""
+    sim, ep, model = setup
+    cfg = NavAgentConfig(spin_steps=2, candidate_memory=1, episode_steps=80, endgame_steps=50)
+    agent = _with_matcher(RNRNavAgent(model, cfg), _FakeMatcher(sim, ep.goal.xz, answers=1))
+    modes: list[str] = []
+    recs = []
+    for r in step_episode(sim, agent, ep, default_measures(max_steps=80), max_steps=80):
+        modes.append(agent.view.mode)
+        recs.append(r)
+    assert modes[-1] == "endgame" and recs[-1].action == Action.STOP
+    assert recs[-1].step < 80 and recs[-1].measures["success_nrns"] == 1.0
+    assert recs[-1].measures["success_habitat"] == 1.0
+    assert "endgame" not in modes[:80 - 1 - 50]  # not before its last 50 countable actions
+    off = _with_matcher(RNRNavAgent(model, replace(cfg, endgame_steps=0)), _FakeMatcher(sim, ep.goal.xz, answers=1))
+    recs_off = list(step_episode(sim, off, ep, default_measures(max_steps=80), max_steps=80))
+    assert all(r.action != Action.STOP for r in recs_off) and len(recs_off) == 80
+
+
+def test_endgame_stops_at_the_last_counting_step(setup):
+    """No estimate and no heatmap: the agent explores to the end and STOPs at action ``episode_steps - 1``."""
+    sim, ep, model = setup
+    agent = _with_matcher(RNRNavAgent(model, NavAgentConfig(spin_steps=2, episode_steps=30, endgame_steps=10)),
+                          _CountingMatcher())
+    recs = list(step_episode(sim, agent, ep, default_measures(max_steps=30), max_steps=30))
+    assert [r.action == Action.STOP for r in recs].index(True) == 28 and len(recs) == 29  # action 29 of 30
+    assert agent.view.mode == "endgame"
+
+
+def test_endgame_target_is_the_best_supported_estimate(setup):
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig())
+    agent.reset(ep, *sim.observe(ep.goal))
+    assert agent.endgame_target() is None  # no estimate, no heatmap
+    a, b = np.array([1.0, 2.0]), np.array([-2.0, 0.5])
+    agent.estimate_log = [b, a + 0.1, a - 0.1, a + [0.0, 0.3]]
+    assert np.allclose(agent.endgame_target(), a + [0.0, 0.1])  # the mean of the three that agree
+    agent.endgame_dropped = [a]
+    assert np.allclose(agent.endgame_target(), b)  # the group around a was unreachable
+    agent.estimate_log = []
+    heat = np.zeros(tuple(agent.map_state.counts.shape))
+    heat[40, 70] = 1.0
+    agent.view.heatmap = heat
+    assert np.allclose(agent.endgame_target(), cell_to_map_xz(np.array([40, 70]), heat.shape[0], 0.25))
+
+
+def test_endgame_starts_when_the_actions_left_just_cover_the_travel(setup):
+    """The cost trigger: a guess ~3 m away over unseen floor (unseen speed 0.6: ~5 m of travel) budgets
+    10 x 5 + 20 = 70 actions; the end game starts with 65 left, not with 80 (nor beyond ``endgame_steps``)."""
+    sim, ep, model = setup
+    cfg = NavAgentConfig(episode_steps=500, endgame_steps=150)
+
+    def started(left: int) -> bool:
+        agent = RNRNavAgent(model, cfg)
+        agent.reset(ep, *sim.observe(ep.goal))
+        agent.estimate_log = [agent.pose.xz + 3.0 * agent.pose.forward_xz()]
+        agent.t = cfg.episode_steps - 1 - left
+        return agent._endgame()
+
+    travel = None
+    agent = RNRNavAgent(model, cfg)
+    agent.reset(ep, *sim.observe(ep.goal))
+    travel = agent._travel_to(agent.pose.xz + 3.0 * agent.pose.forward_xz())
+    assert 4.5 < travel < 5.5
+    assert started(65) and not started(80) and not started(200)

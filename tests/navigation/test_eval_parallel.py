@@ -139,3 +139,14 @@ def test_interleaved_run_starts_in_round_robin_and_reports_in_file_order(tmp_pat
     assert ex.seen == ["straight_easy-a.glb-0", "curved_hard-c.glb-0", "straight_easy-a.glb-1",
                        "curved_hard-c.glb-1"]
     assert [r.episode_id for r in out] == [e.episode_id for e in eps]
+
+
+def test_nav_agents_plan_their_end_game_against_the_evaluation_step_limit(monkeypatch):
+    """The end game's budget (``NavAgentConfig.episode_steps``) is the evaluation's ``max_steps``."""
+    import rnr_viz.navigation.nav_factory as factory
+    from rnr_viz.eval import AGENTS
+
+    seen = {}
+    monkeypatch.setattr(factory, "make_nav_agent", lambda *a, cfg=None, **k: seen.setdefault("cfg", cfg))
+    AGENTS["rnr"].make(None, EvalConfig(agent="rnr", max_steps=321))
+    assert seen["cfg"].episode_steps == 321 and seen["cfg"].endgame_steps == EvalConfig().nav.endgame_steps > 0
