@@ -106,13 +106,17 @@ def main(argv: list[str] | None = None) -> dict:
     negatives = _negatives(pairs, cfg.pairs_per_scene, cfg.seed)
     base = LastMileConfig()
     old = replace(base, ratio=0.8, contrast_threshold=0.04, n_features=500)
+    no_dc = replace(base, min_depth_consistency=0.0)
     settings = {"previous (SIFT ct 0.04, ratio 0.8, no 3-D check)": (old, False, None),
                 "SIFT ct 0.01, ratio 0.85, no 3-D check": (base, False, None),
-                "keypoints: SIFT ct 0.01, ratio 0.85, 3-D check": (base, True, None),
-                "relaxed (F_loc-corroborated looks): 12 matches / 12 inliers, 3-D check":
+                "keypoints: SIFT ct 0.01, ratio 0.85, 3-D check, no depth consistency": (no_dc, True, None),
+                "keypoints: SIFT ct 0.01, ratio 0.85, 3-D check + depth consistency": (base, True, None),
+                "relaxed (F_loc-corroborated looks): 12 matches / 12 inliers, 3-D check + depth consistency":
                     (replace(base, min_matches=12, min_inliers=12), True, None),
-                "8 matches / 8 inliers, 3-D check": (replace(base, min_matches=8, min_inliers=8), True, None),
+                "8 matches / 8 inliers, 3-D check + depth consistency":
+                    (replace(base, min_matches=8, min_inliers=8), True, None),
                 "direct planar alignment alone": (base, True, "only"),
+                "keypoints (no depth consistency), else direct alignment": (no_dc, True, "fallback"),
                 "default (the agent's): keypoints, else direct alignment": (base, True, "fallback")}
     rows = {name: _run(pairs, negatives, c, d, direct) for name, (c, d, direct) in settings.items()}
     table = format_table([{"setting": k, **v} for k, v in rows.items()])

@@ -8,8 +8,9 @@ keypoints otherwise) and a low contrast threshold (our procedural textures are l
 Failure (back to exploration) when fewer than ``min_inliers`` (20) RANSAC inliers remain, when the estimated distance
 is ``>= max_distance`` (4 m), or - when the goal's depth is known (our goals are RGB-D) - when fewer than
 ``min_inliers`` matches agree in 3-D: both keypoints back-projected with their own depth, the current ones moved by
-the PnP pose, within ``max_3d_residual`` of the goal ones. Measured on 160 view/goal pairs 0.3-1.5 m apart in 4 val
-apartments (``python -m rnr_viz.bench last_mile``).
+the PnP pose, within ``max_3d_residual`` of the goal ones, or when an estimate closer than ``consistency_distance``
+moves too little of the current view onto the goal depth (``depth_consistency``). Measured on 160 view/goal pairs
+0.3-1.5 m apart in 4 val apartments (``python -m rnr_viz.bench last_mile``).
 """
 
 import math
@@ -68,6 +69,14 @@ class LastMileConfig:
     current view warped into the goal camera by the estimated pose (``warped_difference``, with the goal depth) and
     the goal image. Comparing the raw images instead rejected 54 % of true estimates 0-0.5 m from the goal (their
     raw difference: median 20.9, 95th percentile 29.7; warped: 7.1 / 13.0; ``benchmarks/diagnostics/near_check.py``)."""
+    min_depth_consistency: float = 0.9
+    """With the goal depth: an estimate closer than ``consistency_distance`` fails when less than this fraction of
+    the current view's pixels that its pose moves into the goal image agree there with the goal depth
+    (``depth_consistency``). Wrong PnP poses on repeated floor / wall textures put the goal under the agent while
+    it is 1-3.6 m away, and the 3-D check at the keypoints passes them (the matched points lie on the same plane):
+    NAVIGATION.md. 0 disables the check."""
+    consistency_distance: float = 0.6
+    """Estimates at least this far are not depth-checked, metres."""
 
 
 @dataclass
@@ -187,6 +196,13 @@ class GoalMatcher:
             if res.agree_3d < need:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"{res.agree_3d} matches agree in 3-D < {need}", agree_3d=res.agree_3d)
+        if res.ok and self._goal_depth is not None and res.distance < self.cfg.consistency_distance \
+                and self.cfg.min_depth_consistency > 0:
+            cons = depth_consistency(res, depth, self._goal_depth, self.K)
+            if cons < self.cfg.min_depth_consistency:
+                return LastMileResult(False, res.matches, res.inliers,
+                                      f"depth agrees at {cons:.0%} of the view < {self.cfg.min_depth_consistency:.0%}",
+                                      agree_3d=res.agree_3d)
         if res.ok and res.distance < self.cfg.near_distance:
             angle = math.degrees(math.acos(max(-1.0, min(1.0, (float(np.trace(res.R_goal_cur)) - 1.0) / 2.0))))
             gray = _gray(rgb, 1.0).astype(np.float32)
@@ -260,23 +276,19 @@ def agreement_3d(res: LastMileResult, cur_uv: Float[np.ndarray, "M 2"], goal_uv:
     return int((np.linalg.norm(moved - unproject(K, goal_uv[keep], dg[keep]), axis=1) < max_residual).sum())
 
 
-def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"],
-                      goal_gray: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
-                      stride: int = 2, depth_tolerance: float = 0.15) -> tuple[float, float]:
-    """Photometric check of a PnP pose: the current view's pixels (every ``stride``-th, valid depth) moved into the
-    goal camera by (R, t = -R c), compared with the goal image where the goal depth agrees (not occluded).
-
-    Returns (mean absolute grey-level difference over the compared pixels, fraction of the sampled pixels compared);
-    (inf, 0) when nothing lands in the goal view.
-    """
+def _warp_into_goal(res: LastMileResult, depth: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"],
+                    K: Intrinsics, stride: int, depth_tolerance: float) -> dict[str, np.ndarray] | None:
+    """The current view's pixels (every ``stride``-th, valid depth) moved into the goal camera by (R, t = -R c):
+    those landing in front of it and inside its image (``u, v`` current pixel, ``gu, gv`` goal pixel) and whether
+    the goal depth there agrees (``visible``: within ``depth_tolerance`` x max(1, depth)); ``n_all`` sampled
+    pixels. None without a pose."""
     if res.R_goal_cur is None or res.goal_cam is None:
-        return float("inf"), 0.0
+        return None
     H, W = depth.shape
     v, u = np.mgrid[0:H:stride, 0:W:stride]
     v, u = v.ravel(), u.ravel()
     d = depth[v, u].astype(np.float64)
     ok = (d > 0) & np.isfinite(d)
-    n_all = max(1, len(d))
     uv = np.stack([u[ok] + 0.5, v[ok] + 0.5], -1)
     R = res.R_goal_cur
     p_goal = unproject(K, uv, d[ok]) @ R.T - R @ res.goal_cam
@@ -286,14 +298,38 @@ def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth
     gu, gv = np.floor(guv[:, 0]).astype(np.int64), np.floor(guv[:, 1]).astype(np.int64)
     inside = (gu >= 0) & (gu < W) & (gv >= 0) & (gv < H)
     src = np.flatnonzero(front)[inside]
-    gu, gv = gu[inside], gv[inside]
+    gu, gv, z_in = gu[inside], gv[inside], z[src]
     gd = goal_depth[gv, gu]
-    visible = (gd > 0) & (np.abs(gd - z[src]) < depth_tolerance * np.maximum(1.0, z[src]))
-    if not visible.any():
+    visible = (gd > 0) & (np.abs(gd - z_in) < depth_tolerance * np.maximum(1.0, z_in))
+    return {"u": u[ok][src], "v": v[ok][src], "gu": gu, "gv": gv, "visible": visible, "n_all": np.array(len(d))}
+
+
+def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"],
+                      goal_gray: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                      stride: int = 2, depth_tolerance: float = 0.15) -> tuple[float, float]:
+    """Photometric check of a PnP pose: the current view's pixels (every ``stride``-th, valid depth) moved into the
+    goal camera by (R, t = -R c), compared with the goal image where the goal depth agrees (not occluded).
+
+    Returns (mean absolute grey-level difference over the compared pixels, fraction of the sampled pixels compared);
+    (inf, 0) when nothing lands in the goal view.
+    """
+    w = _warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance)
+    if w is None or not w["visible"].any():
         return float("inf"), 0.0
-    cur = gray[v[ok][src[visible]], u[ok][src[visible]]].astype(np.float64)
-    goal = goal_gray[gv[visible], gu[visible]].astype(np.float64)
-    return float(np.abs(cur - goal).mean()), float(visible.sum()) / n_all
+    vis = w["visible"]
+    cur = gray[w["v"][vis], w["u"][vis]].astype(np.float64)
+    goal = goal_gray[w["gv"][vis], w["gu"][vis]].astype(np.float64)
+    return float(np.abs(cur - goal).mean()), float(vis.sum()) / max(1, int(w["n_all"]))
+
+
+def depth_consistency(res: LastMileResult, depth: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"],
+                      K: Intrinsics, stride: int = 2, depth_tolerance: float = 0.15) -> float:
+    """Geometric check of a PnP pose: of the current view's pixels that the pose moves into the goal image, the
+    fraction whose depth agrees with the goal depth there (``_warp_into_goal``); 0 when none lands there."""
+    w = _warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance)
+    if w is None or not len(w["visible"]):
+        return 0.0
+    return float(w["visible"].mean())
 
 
 def goal_yaw_in_map(result: LastMileResult, pose: Pose2D) -> float:

@@ -252,3 +252,35 @@ def test_matcher_brute_force_fallback_gives_the_same_matches(box_room):
     m._goal_exact = False  # as for descriptors that are not whole numbers: cv2.BFMatcher
     slow = m.match(view)
     assert len(fast[0]) >= 20 and all(np.array_equal(a, b) for a, b in zip(fast, slow))
+
+
+def test_depth_consistency_rejects_a_pose_the_room_disagrees_with(box_room, monkeypatch):
+    """The goal camera 0.5 m ahead of the current one in the box room: the right pose moves the current view onto the
+    goal depth, a degenerate 'goal is here' pose does not; ``GoalMatcher.estimate`` fails such a near estimate."""
+    from dataclasses import replace
+
+    import rnr_viz.navigation.last_mile as lm
+    from rnr_viz.navigation.last_mile import depth_consistency
+    from rnr_viz.scene.renderer import Renderer
+
+    K = Intrinsics.from_hfov(128, 128, 90.0)
+    r = Renderer(box_room, K)
+    g = r.render(Pose2D(2.0, 2.0, 0.0).camera_matrix(0.0))  # facing -z, the wall 2 m ahead
+    c = r.render(Pose2D(2.0, 2.5, 0.0).camera_matrix(0.0))  # 0.5 m behind the goal camera
+    right = LastMileResult(True, 50, 50, "ok", np.array([0.0, 0.0, 0.5]), np.eye(3))
+    wrong = LastMileResult(True, 50, 50, "ok", np.zeros(3), np.eye(3))
+    assert depth_consistency(right, c.depth, g.depth, K) > 0.95
+    assert depth_consistency(wrong, c.depth, g.depth, K) < 0.7
+    assert depth_consistency(LastMileResult(False, 0, 0, "no pose"), c.depth, g.depth, K) == 0.0
+
+    cfg = LastMileConfig(max_3d_residual=100.0)  # the keypoint 3-D check passes both: only the dense one decides
+    for res, ok in [(right, True), (wrong, False)]:
+        monkeypatch.setattr(lm, "solve_goal_pose", lambda *a, _res=res, **k: replace(_res))
+        out = GoalMatcher(g.rgb, K, cfg, g.depth).estimate(c.rgb, c.depth)
+        assert out.ok == ok
+        if not ok:
+            assert out.reason.startswith("depth agrees at") and out.reason.endswith("< 90%")
+    off = GoalMatcher(g.rgb, K, replace(cfg, min_depth_consistency=0.0), g.depth).estimate(c.rgb, c.depth)
+    assert "depth agrees" not in off.reason  # disabled (the near-identity image check may still fail it)
+    far = GoalMatcher(g.rgb, K, replace(cfg, consistency_distance=0.0), g.depth).estimate(c.rgb, c.depth)
+    assert "depth agrees" not in far.reason  # not checked beyond consistency_distance
