@@ -196,9 +196,12 @@ class GoalMatcher:
             if res.agree_3d < need:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"{res.agree_3d} matches agree in 3-D < {need}", agree_3d=res.agree_3d)
-        if res.ok and self._goal_depth is not None and res.distance < self.cfg.consistency_distance \
-                and self.cfg.min_depth_consistency > 0:
-            cons = depth_consistency(res, depth, self._goal_depth, self.K)
+        warp = None  # the current view moved into the goal camera by the pose: shared by the two checks below
+        if res.ok and self._goal_depth is not None and res.distance < max(self.cfg.consistency_distance,
+                                                                            self.cfg.near_distance):
+            warp = _warp_into_goal(res, depth, self._goal_depth, self.K, 2, 0.15)
+        if warp is not None and res.distance < self.cfg.consistency_distance and self.cfg.min_depth_consistency > 0:
+            cons = _consistent_fraction(warp)
             if cons < self.cfg.min_depth_consistency:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"depth agrees at {cons:.0%} of the view < {self.cfg.min_depth_consistency:.0%}",
@@ -209,7 +212,7 @@ class GoalMatcher:
             if self._goal_depth is None:  # no goal depth: the images compared as they are
                 diff = float(np.abs(gray - self._goal_gray).mean())
             else:  # the current view warped into the goal camera by the estimated pose, then compared
-                diff, _ = warped_difference(res, gray, depth, self._goal_gray, self._goal_depth, self.K)
+                diff, _ = _grey_difference(warp, gray, self._goal_gray)
             if angle < self.cfg.near_angle_deg and diff > self.cfg.max_near_difference:
                 return LastMileResult(False, res.matches, res.inliers,
                                       f"near-identity pose but images differ ({diff:.0f} grey levels)")
@@ -313,7 +316,12 @@ def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth
     Returns (mean absolute grey-level difference over the compared pixels, fraction of the sampled pixels compared);
     (inf, 0) when nothing lands in the goal view.
     """
-    w = _warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance)
+    return _grey_difference(_warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance), gray, goal_gray)
+
+
+def _grey_difference(w: dict[str, np.ndarray] | None, gray: Float[np.ndarray, "H W"],
+                     goal_gray: Float[np.ndarray, "H W"]) -> tuple[float, float]:
+    """:func:`warped_difference` of a computed warp (``_warp_into_goal``)."""
     if w is None or not w["visible"].any():
         return float("inf"), 0.0
     vis = w["visible"]
@@ -326,7 +334,11 @@ def depth_consistency(res: LastMileResult, depth: Float[np.ndarray, "H W"], goal
                       K: Intrinsics, stride: int = 2, depth_tolerance: float = 0.15) -> float:
     """Geometric check of a PnP pose: of the current view's pixels that the pose moves into the goal image, the
     fraction whose depth agrees with the goal depth there (``_warp_into_goal``); 0 when none lands there."""
-    w = _warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance)
+    return _consistent_fraction(_warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance))
+
+
+def _consistent_fraction(w: dict[str, np.ndarray] | None) -> float:
+    """:func:`depth_consistency` of a computed warp (``_warp_into_goal``)."""
     if w is None or not len(w["visible"]):
         return 0.0
     return float(w["visible"].mean())
