@@ -142,6 +142,12 @@ def ratio_test_matches(desc_q: Float[np.ndarray, "Nq D"], desc_t: Float[np.ndarr
     return np.flatnonzero(keep).astype(np.int64), nearest[:, 0].numpy()[keep].astype(np.int64)
 
 
+WARP_STRIDE = 2
+"""Every n-th pixel of the current view is moved into the goal camera by the two warp checks."""
+WARP_DEPTH_TOLERANCE = 0.15
+"""Depth agreement of a warped pixel with the goal depth, metres (scaled by max(1, z))."""
+
+
 class GoalMatcher:
     """SIFT features of the goal image, computed once per episode, matched against each current view.
 
@@ -199,7 +205,7 @@ class GoalMatcher:
         warp = None  # the current view moved into the goal camera by the pose: shared by the two checks below
         if res.ok and self._goal_depth is not None and res.distance < max(self.cfg.consistency_distance,
                                                                             self.cfg.near_distance):
-            warp = _warp_into_goal(res, depth, self._goal_depth, self.K, 2, 0.15)
+            warp = _warp_into_goal(res, depth, self._goal_depth, self.K, WARP_STRIDE, WARP_DEPTH_TOLERANCE)
         if warp is not None and res.distance < self.cfg.consistency_distance and self.cfg.min_depth_consistency > 0:
             cons = _consistent_fraction(warp)
             if cons < self.cfg.min_depth_consistency:
@@ -309,7 +315,7 @@ def _warp_into_goal(res: LastMileResult, depth: Float[np.ndarray, "H W"], goal_d
 
 def warped_difference(res: LastMileResult, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"],
                       goal_gray: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"], K: Intrinsics,
-                      stride: int = 2, depth_tolerance: float = 0.15) -> tuple[float, float]:
+                      stride: int = WARP_STRIDE, depth_tolerance: float = WARP_DEPTH_TOLERANCE) -> tuple[float, float]:
     """Photometric check of a PnP pose: the current view's pixels (every ``stride``-th, valid depth) moved into the
     goal camera by (R, t = -R c), compared with the goal image where the goal depth agrees (not occluded).
 
@@ -331,7 +337,7 @@ def _grey_difference(w: dict[str, np.ndarray] | None, gray: Float[np.ndarray, "H
 
 
 def depth_consistency(res: LastMileResult, depth: Float[np.ndarray, "H W"], goal_depth: Float[np.ndarray, "H W"],
-                      K: Intrinsics, stride: int = 2, depth_tolerance: float = 0.15) -> float:
+                      K: Intrinsics, stride: int = WARP_STRIDE, depth_tolerance: float = WARP_DEPTH_TOLERANCE) -> float:
     """Geometric check of a PnP pose: of the current view's pixels that the pose moves into the goal image, the
     fraction whose depth agrees with the goal depth there (``_warp_into_goal``); 0 when none lands there."""
     return _consistent_fraction(_warp_into_goal(res, depth, goal_depth, K, stride, depth_tolerance))
