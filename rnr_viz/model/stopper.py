@@ -116,13 +116,27 @@ def pose_correlation(crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[t
     Parameter-free: the F_loc correlation on raw latents, restricted to the crop. A target near the agent peaks near
     the centre. Measured on the F_stop val cache: the best value within 1 m of the centre alone separates near from
     far targets with ROC AUC 0.73 (full resolution 0.74 at 4x the cost; 6 ms per sample on one core at pool 2)."""
+    return correlate_rotated(crop_lat, crop_cnt, rotated_target(q_lat, q_cnt, rotations, pool), pool, chunk)
+
+
+def rotated_target(q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"], rotations: int,
+                   pool: int = 2) -> Float[torch.Tensor, "B R D+1 m m"]:
+    """The target maps of :func:`pose_correlation`, pooled, with their observed mask, at each of the ``rotations``
+    headings (the per-target part of the correlation: an episode computes it once)."""
     from rnr_viz.model.query import rotate_all
 
-    cl, _ = _pool_observed(crop_lat, crop_cnt, pool)
     ql, qo = _pool_observed(q_lat, q_cnt, pool)
+    return rotate_all(torch.cat([ql, qo[:, None]], 1), rotations)  # (B, R, D + 1, m, m)
+
+
+def correlate_rotated(crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
+                      rot: Float[torch.Tensor, "B R D+1 m m"], pool: int = 2, chunk: int = 64
+                      ) -> Float[torch.Tensor, "B m m"]:
+    """:func:`pose_correlation` of the crops with :func:`rotated_target`'s output."""
+    cl, _ = _pool_observed(crop_lat, crop_cnt, pool)
     B, D, m, _ = cl.shape
     p = m // 2
-    rot = rotate_all(torch.cat([ql, qo[:, None]], 1), rotations)  # (B, R, D + 1, m, m)
+    rotations = rot.shape[1]
     outs = []
     for b in range(0, B, chunk):  # one grouped conv per chunk: group = sample, its R rotated targets as filters
         k = min(chunk, B - b)
@@ -131,6 +145,21 @@ def pose_correlation(crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[t
         outs.append(F.conv2d(x, w, groups=k).view(k, rotations, m, m))
     corr = torch.cat(outs) / rot[:, :, -1].sum((-2, -1))[..., None, None].clamp_min(1.0)
     return corr.amax(1)
+
+
+@dataclass
+class TargetFeatures:
+    """F_stop's per-target part for a batch of target maps (:meth:`Stopper.target_features`): it depends on m_trg
+    alone, so an episode computes it once and every step reuses it (the same values as computing it anew)."""
+
+    tokens: Float[torch.Tensor, "B T E"]
+    """Target tokens after their self-attention block."""
+    tokens_unit: Float[torch.Tensor, "B T E"]
+    """... L2-normalised."""
+    observed: Float[torch.Tensor, "B T"]
+    """Token cells with an observed target cell nearby (1) or not (0)."""
+    rotated: Float[torch.Tensor, "B R D+1 m m"] | None
+    """:func:`rotated_target` (None without the correlation)."""
 
 
 class _Block(nn.Module):
@@ -178,30 +207,50 @@ class Stopper(nn.Module):
         x = stem(torch.cat([lat * obs, obs], 1))  # (B, E, s, s)
         return x.flatten(2).transpose(1, 2) + pos
 
-    def forward(self, crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
-                q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"],
-                corr: Float[torch.Tensor, "B m m"] | None = None) -> Float[torch.Tensor, "B"]:
-        """Logits of "near the target" for a batch of egocentric crops and target maps; ``corr`` is
-        :meth:`correlation` of the same inputs when the caller has it (training caches it), else computed here."""
-        n = self.cfg.cells
-        for name, t in (("crop_lat", crop_lat), ("q_lat", q_lat)):
-            if t.ndim != 4 or t.shape[1:] != (self.cfg.latent_dim, n, n):
-                raise ValueError(f"{name} must be (B, {self.cfg.latent_dim}, {n}, {n}), got {tuple(t.shape)}")
-        xm = self.self_map(self._tokens(self.stem_map, self.pos_map, crop_lat, crop_cnt))
+    def target_features(self, q_lat: Float[torch.Tensor, "B D n n"], q_cnt: Float[torch.Tensor, "B n n"],
+                        rotated: bool = True) -> TargetFeatures:
+        """The per-target part of :meth:`forward` (see :class:`TargetFeatures`); ``rotated=False`` leaves out the
+        correlation's rotated targets (for callers that pass the correlation itself)."""
+        self._check("q_lat", q_lat)
         xt = self.self_trg(self._tokens(self.stem_trg, self.pos_trg, q_lat, q_cnt))
+        t_obs = F.max_pool2d((q_cnt > 0).to(xt.dtype)[:, None], 3, self.cfg.stem_stride, 1).flatten(1)  # (B, Tt)
+        rot = rotated_target(q_lat, q_cnt, self.cfg.corr_rotations, self.cfg.corr_pool) if self.n_corr and rotated \
+            else None
+        return TargetFeatures(xt, F.normalize(xt, dim=-1), t_obs, rot)
+
+    def _check(self, name: str, t: torch.Tensor) -> None:
+        n = self.cfg.cells
+        if t.ndim != 4 or t.shape[1:] != (self.cfg.latent_dim, n, n):
+            raise ValueError(f"{name} must be (B, {self.cfg.latent_dim}, {n}, {n}), got {tuple(t.shape)}")
+
+    def forward(self, crop_lat: Float[torch.Tensor, "B D n n"], crop_cnt: Float[torch.Tensor, "B n n"],
+                q_lat: Float[torch.Tensor, "B D n n"] | None, q_cnt: Float[torch.Tensor, "B n n"] | None,
+                corr: Float[torch.Tensor, "B m m"] | None = None, target: TargetFeatures | None = None
+                ) -> Float[torch.Tensor, "B"]:
+        """Logits of "near the target" for a batch of egocentric crops and target maps; ``corr`` is
+        :meth:`correlation` of the same inputs when the caller has it (training caches it), else computed here;
+        ``target`` is :meth:`target_features` of ``(q_lat, q_cnt)`` when the caller has it (then they may be None)."""
+        self._check("crop_lat", crop_lat)
+        if target is None:
+            if q_lat is None or q_cnt is None:
+                raise ValueError("F_stop needs the target map (q_lat, q_cnt) or its target_features")
+            target = self.target_features(q_lat, q_cnt, rotated=corr is None)
+        xm = self.self_map(self._tokens(self.stem_map, self.pos_map, crop_lat, crop_cnt))
+        xt = target.tokens
         y = self.cross(xm, xt)
         B, T, E = y.shape
         # matching evidence attention cannot express (its weights sum to 1): each crop token's best cosine
         # similarity to an observed target token
-        sim = F.normalize(xm, dim=-1) @ F.normalize(xt, dim=-1).transpose(1, 2)  # (B, Tm, Tt)
-        t_obs = F.max_pool2d((q_cnt > 0).to(sim.dtype)[:, None], 3, self.cfg.stem_stride, 1).flatten(1)  # (B, Tt)
-        best = sim.masked_fill(t_obs[:, None, :] < 0.5, -1.0).amax(-1)  # (B, Tm)
+        sim = F.normalize(xm, dim=-1) @ target.tokens_unit.transpose(1, 2)  # (B, Tm, Tt)
+        best = sim.masked_fill(target.observed[:, None, :] < 0.5, -1.0).amax(-1)  # (B, Tm)
         g = torch.cat([y.transpose(1, 2), best[:, None]], 1).reshape(B, E + 1, self.side, self.side)
         extra: list[torch.Tensor] = []
         if self.n_corr:
             # the pose-searched correlation: as a map for the convs (resized to the token grid) and as three summary
             # numbers for the head (best near the agent, best anywhere, their difference)
-            pc = corr if corr is not None else self.correlation(crop_lat, crop_cnt, q_lat, q_cnt)
+            if corr is None and target.rotated is None:
+                raise ValueError("target_features were computed without the rotated targets: pass corr")
+            pc = corr if corr is not None else correlate_rotated(crop_lat, crop_cnt, target.rotated, self.cfg.corr_pool)
             p, r = pc.shape[-1] // 2, self.cfg.corr_near
             near = pc[:, p - r:p + r + 1, p - r:p + r + 1].amax((-2, -1))
             anywhere = pc.amax((-2, -1))
@@ -218,12 +267,17 @@ class Stopper(nn.Module):
 
     @torch.no_grad()
     def probability(self, latents: Float[torch.Tensor, "D Hm Wm"], counts: Float[torch.Tensor, "Hm Wm"],
-                    pose: Float[torch.Tensor, "3"], q_lat: Float[torch.Tensor, "D n n"],
-                    q_cnt: Float[torch.Tensor, "n n"]) -> float:
-        """P(near the target) for one map, agent pose (map frame) and target map (eval mode)."""
+                    pose: Float[torch.Tensor, "3"], q_lat: Float[torch.Tensor, "D n n"] | None,
+                    q_cnt: Float[torch.Tensor, "n n"] | None, target: TargetFeatures | None = None) -> float:
+        """P(near the target) for one map, agent pose (map frame) and target map (eval mode); ``target``:
+        :meth:`target_features` of ``(q_lat[None], q_cnt[None])`` computed once for the episode."""
         lat, cnt = egocentric_crop(latents[None], counts[None], pose.reshape(1, 3).to(latents.dtype),
                                    self.cfg.cells, self.cfg.cell_size)
-        return float(torch.sigmoid(self(lat, cnt, q_lat[None], q_cnt[None]))[0])
+        if target is None:
+            if q_lat is None or q_cnt is None:
+                raise ValueError("F_stop needs the target map (q_lat, q_cnt) or its target_features")
+            q_lat, q_cnt = q_lat[None], q_cnt[None]
+        return float(torch.sigmoid(self(lat, cnt, q_lat, q_cnt, target=target))[0])
 
 
 def save_stopper(model: Stopper, path: str | Path, meta: dict[str, Any] | None = None) -> Path:

@@ -137,47 +137,111 @@ at once was 2x slower); each pose's row is computed the same way whatever the bl
 def pose_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
                theta: Float[np.ndarray, "N"], tx: Float[np.ndarray, "N"], tz: Float[np.ndarray, "N"],
                cfg: DirectAlignConfig) -> tuple[Float[np.ndarray, "N"], Float[np.ndarray, "N"]]:
-    """(mean cost, visible fraction) of N candidate poses; see the module docstring."""
+    """(mean cost, visible fraction) of N candidate poses; see the module docstring.
+
+    The goal points are rotated once per distinct yaw (a refinement step has 3 for 26 poses): every pose's float32
+    arithmetic is the same as rotating them per pose, so are its costs."""
     P = pts.p.shape[0]
     if P == 0:
         return np.ones(len(theta)), np.zeros(len(theta))
     f32 = np.float32
-    cos_n, sin_n = np.cos(theta).astype(f32), np.sin(theta).astype(f32)
-    tx_n, tz_n = tx.astype(f32), tz.astype(f32)
+    theta_u, which_n = np.unique(np.asarray(theta, np.float64), return_inverse=True)
+    rx_up, rz_up = _rotated(pts, theta_u)
+    tx_n, tz_n = np.asarray(tx).astype(f32)[:, None], np.asarray(tz).astype(f32)[:, None]
     cost_n, agree_n = np.empty(len(theta), f32), np.empty(len(theta))
     rows = max(1, _BLOCK_ELEMENTS // P)
     for a in range(0, len(theta), rows):
         b = min(len(theta), a + rows)
-        cost_n[a:b], agree_n[a:b] = _block_costs(pts, gray, depth, K, cos_n[a:b, None], sin_n[a:b, None],
-                                                 tx_n[a:b, None], tz_n[a:b, None], cfg)
+        xc = rx_up[which_n[a:b]]
+        xc += tx_n[a:b]
+        zc = rz_up[which_n[a:b]]
+        zc += tz_n[a:b]
+        cost_n[a:b], agree_n[a:b] = _landing_costs(pts, gray, depth, K, xc, zc, *_depth_terms(pts, zc, K, depth.shape),
+                                                   cfg)
     return cost_n, agree_n
 
 
-def _block_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
-                 c: Float[np.ndarray, "B 1"], s: Float[np.ndarray, "B 1"], tx: Float[np.ndarray, "B 1"],
-                 tz: Float[np.ndarray, "B 1"], cfg: DirectAlignConfig
-                 ) -> tuple[Float[np.ndarray, "B"], Float[np.ndarray, "B"]]:
-    """:func:`pose_costs` of one block of B poses (float32 cos, sin, tx, tz)."""
-    H, W = depth.shape
+def grid_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
+               theta_t: Float[np.ndarray, "T"], tx_x: Float[np.ndarray, "X"], tz_z: Float[np.ndarray, "Z"],
+               cfg: DirectAlignConfig) -> tuple[Float[np.ndarray, "TXZ"], Float[np.ndarray, "TXZ"]]:
+    """:func:`pose_costs` of the poses of a regular grid, flattened in (theta, tx, tz) order (``meshgrid`` "ij"),
+    bit-identical to it: a point's depth, inverse depth and image row depend on (theta, tz) only, so they are
+    computed once per pair and broadcast over tx."""
+    P, n = pts.p.shape[0], len(theta_t) * len(tx_x) * len(tz_z)
+    if P == 0:
+        return np.ones(n), np.zeros(n)
     f32 = np.float32
-    x, y, z = pts.p[:, 0][None], pts.p[:, 1][None], pts.p[:, 2][None]
-    xc = c * x + s * z + tx  # (B, P)
-    zc = -s * x + c * z + tz
+    rx_tp, rz_tp = _rotated(pts, np.asarray(theta_t, np.float64))
+    tx_x1, tz_z1 = np.asarray(tx_x).astype(f32)[:, None], np.asarray(tz_z).astype(f32)[:, None]
+    cost, agree = [], []
+    for rx_p, rz_p in zip(rx_tp, rz_tp):
+        zc = (rz_p[None] + tz_z1)[None]  # (1, Z, P)
+        xc = (rx_p[None] + tx_x1)[:, None]  # (X, 1, P)
+        c, g = _landing_costs(pts, gray, depth, K, xc, zc, *_depth_terms(pts, zc, K, depth.shape), cfg)
+        cost.append(c)
+        agree.append(g)
+    return np.concatenate(cost), np.concatenate(agree)
+
+
+def _rotated(pts: GoalPoints, theta_u: Float[np.ndarray, "U"]) -> tuple[np.ndarray, np.ndarray]:
+    """The goal points' x and z in the current camera before the translation, per yaw: (U, P) float32 each."""
+    f32 = np.float32
+    cos_u, sin_u = np.cos(theta_u).astype(f32)[:, None], np.sin(theta_u).astype(f32)[:, None]
+    x, z = pts.p[:, 0][None], pts.p[:, 2][None]
+    return cos_u * x + sin_u * z, -sin_u * x + cos_u * z
+
+
+def _depth_terms(pts: GoalPoints, zc: np.ndarray, K: Intrinsics, hw: tuple[int, int]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """From the points' current-camera z (float32, (..., P)): in front of the camera with the image row inside,
+    1 / z (1 in front of nothing), min(1 / z, 1) and the row times the image width (int32)."""
+    H, W = hw
+    f32 = np.float32
     front = zc > 0.1
-    inv = 1.0 / np.where(front, zc, f32(1.0))
-    u = np.floor(xc * inv * f32(K.fx) + f32(K.cx)).astype(np.int32)
-    v = np.floor(y * inv * f32(K.fy) + f32(K.cy)).astype(np.int32)
-    inside = front & (u >= 0) & (u < W) & (v >= 0) & (v < H)
-    idx = np.where(inside, v * W + u, 0)
-    dc = depth.reshape(-1)[idx]
-    gc = gray.reshape(-1)[idx]
-    valid = inside & (dc > 0)
-    dd = np.abs(dc - zc) * np.minimum(inv, f32(1.0))  # / max(1, z)
-    gcost = np.minimum(np.abs(gc - pts.g[None]) * f32(1.0 / cfg.grey_scale), f32(1.0))
-    dcost = np.minimum(dd * f32(1.0 / cfg.depth_scale), f32(1.0))
-    cost = np.where(valid, f32(0.5) * (gcost + dcost), f32(1.0))
+    inv = np.where(front, zc, f32(1.0))
+    np.divide(f32(1.0), inv, out=inv)
+    t = pts.p[:, 1] * inv
+    t *= f32(K.fy)
+    t += f32(K.cy)
+    v = np.floor(t, out=t).astype(np.int32)
+    front &= v.view(np.uint32) < H  # 0 <= v < H
+    v *= W
+    return front, inv, np.minimum(inv, f32(1.0)), v
+
+
+def _landing_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
+                   xc: np.ndarray, zc: np.ndarray, row_ok: np.ndarray, inv: np.ndarray, inv_max1: np.ndarray,
+                   row_w: np.ndarray, cfg: DirectAlignConfig) -> tuple[Float[np.ndarray, "B"], Float[np.ndarray, "B"]]:
+    """Costs of poses from their points' current-camera x and z and :func:`_depth_terms` (float32, broadcasting
+    to (..., P)): per pose (the leading axes flattened) the mean cost and the visible fraction. In-place float32
+    operations, in the order of the module docstring's formula."""
+    W = depth.shape[1]
+    f32 = np.float32
+    t = xc * inv
+    t *= f32(K.fx)
+    t += f32(K.cx)
+    u = np.floor(t, out=t).astype(np.int32)
+    inside = row_ok & (u.view(np.uint32) < W)  # and 0 <= u < W
+    u += row_w
+    idx = np.where(inside, u, 0)
+    dd = np.take(depth.reshape(-1), idx)  # the current depth where each point lands
+    gcost = np.take(gray.reshape(-1), idx)
+    valid = inside & (dd > 0)
+    dd -= zc
+    np.abs(dd, out=dd)
+    dd *= inv_max1  # |depth difference| / max(1, z)
+    gcost -= pts.g
+    np.abs(gcost, out=gcost)
+    gcost *= f32(1.0 / cfg.grey_scale)
+    np.minimum(gcost, f32(1.0), out=gcost)
+    dcost = dd * f32(1.0 / cfg.depth_scale)
+    np.minimum(dcost, f32(1.0), out=dcost)
+    gcost += dcost
+    gcost *= f32(0.5)
+    cost = np.where(valid, gcost, f32(1.0))
     agree = valid & (dd < cfg.depth_scale)
-    return cost.mean(1), agree.mean(1)
+    P = cost.shape[-1]
+    return cost.reshape(-1, P).mean(1), np.count_nonzero(agree.reshape(-1, P), axis=1) / P
 
 
 def point_ncc(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,
@@ -217,29 +281,46 @@ class DirectAligner:
         th = np.radians(np.arange(-c.yaw_range_deg, c.yaw_range_deg + 1e-6, c.yaw_step_deg))
         xs = np.arange(c.x_range[0], c.x_range[1] + 1e-6, c.xz_step)
         zs = np.arange(c.z_range[0], c.z_range[1] + 1e-6, c.xz_step)
+        self.axes = (th, xs, zs)
         T, X, Z = np.meshgrid(th, xs, zs, indexing="ij")
         self.grid = np.stack([T.ravel(), X.ravel(), Z.ravel()], 1)  # (N, 3): theta, tx, tz
 
     def _refine(self, gray: np.ndarray, depth: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, float, float]:
         """Pattern search on the fine points: move to the best of the 3 x 3 x 3 neighbours until the centre is
-        best (at most ``refine_moves`` moves), then halve the step; ``refine_levels`` step sizes."""
+        best (at most ``refine_moves`` moves), then halve the step; ``refine_levels`` step sizes. Neighbours of the
+        previous centre that are bit-identical poses are not evaluated again (their costs are the same)."""
         c = self.cfg
         best = start.copy()
         step = np.array([math.radians(c.yaw_step_deg), c.xz_step, c.xz_step]) / 2.0
         cost, vis = pose_costs(self.fine, gray, depth, self.K, best[:1], best[1:2], best[2:3], c)
         best_cost, best_vis = float(cost[0]), float(vis[0])
+        seen: dict[bytes, tuple[float, float]] = {best.tobytes(): (best_cost, best_vis)}
         offs = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
         offs = offs[np.any(offs != 0, axis=1)]
         for _ in range(c.refine_levels):
             for _ in range(c.refine_moves):
                 cand = best[None] + offs * step[None]
-                cost, vis = pose_costs(self.fine, gray, depth, self.K, cand[:, 0], cand[:, 1], cand[:, 2], c)
+                cost, vis = self._costs_once(gray, depth, cand, seen)
                 i = int(np.argmin(cost))
                 if cost[i] >= best_cost:
                     break
                 best, best_cost, best_vis = cand[i], float(cost[i]), float(vis[i])
             step = step / 2.0
         return best, best_cost, best_vis
+
+    def _costs_once(self, gray: np.ndarray, depth: np.ndarray, cand: Float[np.ndarray, "N 3"],
+                    seen: dict[bytes, tuple[float, float]]) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`pose_costs` of the fine points at ``cand``, evaluating only the poses not in ``seen`` (which it
+        extends)."""
+        keys = [p.tobytes() for p in cand]
+        new = [i for i, k in enumerate(keys) if k not in seen]
+        if new:
+            nc = cand[new]
+            cost, vis = pose_costs(self.fine, gray, depth, self.K, nc[:, 0], nc[:, 1], nc[:, 2], self.cfg)
+            for i, cs, vs in zip(new, cost.tolist(), vis.tolist()):
+                seen[keys[i]] = (cs, vs)
+        cv = np.array([seen[k] for k in keys])
+        return cv[:, 0], cv[:, 1]
 
     def estimate(self, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"]) -> AlignResult:
         """Align the goal view to the current grey image and z-depth (metres)."""
@@ -251,7 +332,7 @@ class DirectAligner:
         if self.coarse.p.shape[0] < 16:
             return AlignResult(False, "goal view has too few valid-depth pixels", 1.0, 0.0, 0.0)
         g = self.grid
-        cost, _ = pose_costs(self.coarse, gray, depth, self.K, g[:, 0], g[:, 1], g[:, 2], c)
+        cost, _ = grid_costs(self.coarse, gray, depth, self.K, *self.axes, c)
         order = np.argsort(cost)
         coarse_best = float(cost[order[0]])
         if coarse_best > c.coarse_exit:

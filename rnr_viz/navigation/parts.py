@@ -119,10 +119,19 @@ class StopperProb:
     def __init__(self, stopper: torch.nn.Module) -> None:
         self.stopper = stopper
         self.threshold = float(getattr(stopper, "gate_threshold", 0.5))
+        self._query: QueryMap | None = None
+        """The target whose :meth:`Stopper.target_features` are cached (``_target``), and its tensors' versions."""
+        self._key: tuple[int, int] = (-1, -1)
+        self._target = None
 
     def __call__(self, state: MapState, pose: Pose2D, query: QueryMap) -> float:
         p = torch.tensor(pose.as_array(), dtype=state.latents.dtype)
-        return self.stopper.probability(state.latents, state.counts, p, query.latents, query.counts)
+        key = (query.latents._version, query.counts._version)  # in-place changes of the target count as new
+        if self._query is not query or self._key != key:  # a new target: its part of F_stop once
+            with torch.no_grad():
+                self._target = self.stopper.target_features(query.latents[None], query.counts[None])
+            self._query, self._key = query, key
+        return self.stopper.probability(state.latents, state.counts, p, None, None, target=self._target)
 
 
 def stop_prob_from_stopper(stopper: torch.nn.Module) -> StopperProb:

@@ -84,3 +84,37 @@ def test_pose_correlation_finds_a_rotated_shifted_target(k_rot):
     assert float(top2[0]) > 0.6 and float(top2[0]) > 1.1 * float(top2[1])  # a clear peak, most of m_trg explained
     centred = pose_correlation(turned, t_cnt, q, q_cnt, rotations=36, pool=2)
     assert divmod(int(centred[0].argmax()), m) == (8, 8)
+
+
+def test_target_features_computed_once_give_the_same_probabilities():
+    """The agent computes F_stop's target part once per episode: bit-identical to computing it every step, and
+    recomputed for a new target or one changed in place."""
+    from rnr_viz.geometry.transforms import Pose2D
+    from rnr_viz.model.rnr_map import MapState
+    from rnr_viz.navigation.parts import QueryMap, stop_prob_from_stopper
+
+    torch.manual_seed(0)
+    m = Stopper().eval()
+    n = m.cfg.cells
+    lat, cnt = torch.randn(32, 128, 128), (torch.rand(128, 128) > 0.3).float()
+    q_lat, q_cnt = torch.randn(32, n, n), (torch.rand(n, n) > 0.5).float()
+    pose = torch.tensor([0.5, -0.25, 0.3])
+    direct = m.probability(lat, cnt, pose, q_lat, q_cnt)
+    target = m.target_features(q_lat[None], q_cnt[None])
+    assert m.probability(lat, cnt, pose, None, None, target=target) == direct
+    batch = (torch.randn(2, 32, n, n), torch.ones(2, n, n), torch.randn(2, 32, n, n), (torch.rand(2, n, n) > 0.5).float())
+    corr = m.correlation(*batch)
+    assert torch.equal(m(*batch, corr), m(*batch))  # training passes the cached correlation
+    with pytest.raises(ValueError):
+        m.probability(lat, cnt, pose, None, None)
+    with pytest.raises(ValueError):
+        m(batch[0], batch[1], None, None, target=m.target_features(batch[2], batch[3], rotated=False))
+
+    fn = stop_prob_from_stopper(m)
+    state, query = MapState(lat, cnt), QueryMap(q_lat.clone(), q_cnt.clone())
+    agent_pose = Pose2D(0.5, -0.25, 0.3)
+    first = fn(state, agent_pose, query)
+    assert first == m.probability(lat, cnt, torch.tensor(agent_pose.as_array(), dtype=lat.dtype), q_lat, q_cnt)
+    assert fn(state, agent_pose, query) == first  # cached target
+    query.latents.mul_(-1.0)  # changed in place: recomputed
+    assert fn(state, agent_pose, query) == m.probability(lat, cnt, torch.tensor(agent_pose.as_array()), -q_lat, q_cnt)

@@ -105,3 +105,36 @@ def test_pose_costs_do_not_depend_on_the_block_size(monkeypatch):
         monkeypatch.setattr(da, "_BLOCK_ELEMENTS", block)
         c2, v2 = pose_costs(aligner.coarse, cg, cd, K, th, tx, tz, aligner.cfg)
         assert np.array_equal(c2, cost) and np.array_equal(v2, vis)
+
+
+def test_grid_costs_equal_pose_costs_on_the_flattened_grid():
+    """The coarse search's grid evaluation shares per-(yaw, tz) terms: its costs must be bit-identical."""
+    from rnr_viz.navigation.direct_align import grid_costs
+
+    gg, gd = _render(0.2, 0.4, 0.1)
+    cg, cd = _render(0.3, -0.8, 0.2)
+    aligner = DirectAligner(gg, gd, K)
+    g = aligner.grid
+    cost, vis = pose_costs(aligner.coarse, cg, cd, K, g[:, 0], g[:, 1], g[:, 2], aligner.cfg)
+    gc, gv = grid_costs(aligner.coarse, cg, cd, K, *aligner.axes, aligner.cfg)
+    assert np.array_equal(gc, cost) and np.array_equal(gv, vis)
+    assert cost.min() < 0.2 and cost.max() == 1.0  # a pose that fits and poses that see nothing of the goal
+
+
+def test_refinement_skips_only_poses_it_has_evaluated(monkeypatch):
+    """The pattern search reuses its neighbours' costs: the estimate equals evaluating every neighbour anew."""
+    gg, gd = _render(0.2, 0.4, 0.1)
+    cg, cd = _render(0.3, -0.8, 0.2)
+    fast = DirectAligner(gg, gd, K).estimate(cg, cd)
+    calls = []
+
+    def every_pose(self, gray, depth, cand, seen):
+        calls.append(len(cand))
+        return pose_costs(self.fine, gray, depth, self.K, cand[:, 0], cand[:, 1], cand[:, 2], self.cfg)
+
+    monkeypatch.setattr(DirectAligner, "_costs_once", every_pose)
+    slow = DirectAligner(gg, gd, K).estimate(cg, cd)
+    assert calls and fast.ok and slow.ok
+    assert (fast.cost, fast.visible, fast.margin, fast.theta, fast.ncc) == (slow.cost, slow.visible, slow.margin,
+                                                                           slow.theta, slow.ncc)
+    assert np.array_equal(fast.goal_cam, slow.goal_cam)
