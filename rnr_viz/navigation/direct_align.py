@@ -131,7 +131,8 @@ class GoalPoints:
 
 _BLOCK_ELEMENTS = 32768
 """Poses x points evaluated at once by :func:`pose_costs`: blocks that stay in the cache (the 7,225-pose coarse grid
-at once was 2x slower); each pose's row is computed the same way whatever the block, so the costs are identical."""
+at once was 2x slower; it now goes one yaw at a time through :func:`grid_costs`, 41,616 elements); each pose's row is
+computed the same way whatever the block, so the costs are identical."""
 
 
 def pose_costs(pts: GoalPoints, gray: Float[np.ndarray, "H W"], depth: Float[np.ndarray, "H W"], K: Intrinsics,

@@ -92,7 +92,7 @@ def test_goal_without_depth_is_refused():
 
 
 def test_pose_costs_do_not_depend_on_the_block_size(monkeypatch):
-    """The coarse grid is evaluated in cache-sized blocks: the costs must be bit-identical to one block."""
+    """Poses are evaluated in cache-sized blocks: the costs must be bit-identical to one block."""
     import rnr_viz.navigation.direct_align as da
 
     gg, gd = _render(0.2, 0.4, 0.1)
