@@ -36,7 +36,7 @@ from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, Que
                                       to_tensors)
 from rnr_viz.navigation.render_check import GoalRenderCheck, RenderCheckConfig
 from rnr_viz.navigation.planner import (PlannerConfig, arrival_field, carrot, descend, heading_to, speed_map, steer,
-                                        string_pull)
+                                        string_pull, turn_towards)
 from rnr_viz.navigation.voronoi import GraphConfig, build_graph
 from rnr_viz.scene.types import Action, Observation
 
@@ -465,8 +465,9 @@ class RNRNavAgent:
                 return self._follow(tm)
         while lk.scan < len(c.look_scan):
             err = wrap_angle(lk.yaw + c.look_scan[lk.scan] * TURN_ANGLE - self.pose.yaw)
-            if abs(err) > TURN_ANGLE / 2:
-                return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+            turn = turn_towards(err, self.last_action, c.planner)
+            if turn is not None:
+                return turn
             lk.scan += 1  # this heading's view was matched at this step (the gate is open while looking)
         self._end_look()
         return None
@@ -624,8 +625,9 @@ class RNRNavAgent:
         while self.verify_steps <= c.verify_budget and self.goal_yaw is not None \
                 and self.verify_scan < len(c.verify_scan):
             err = wrap_angle(self.goal_yaw + c.verify_scan[self.verify_scan] * TURN_ANGLE - self.pose.yaw)
-            if abs(err) > TURN_ANGLE / 2:
-                return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+            turn = turn_towards(err, self.last_action, c.planner)
+            if turn is not None:
+                return turn
             self.verify_scan += 1  # looked along this heading (this step's match failed): the next one
         self._reject_goal()
         return Action.TURN_LEFT
@@ -792,8 +794,8 @@ class RNRNavAgent:
         if len(raw) <= 1:
             goal_xz = self.target
         free = self._forward_free()
-        action = steer(self.pose.xz, self.pose.yaw, goal_xz, free, c.planner)
-        aligned = abs(heading_to(self.pose.xz, self.pose.yaw, goal_xz)) <= c.planner.heading_tolerance
+        action = steer(self.pose.xz, self.pose.yaw, goal_xz, free, c.planner, self.last_action)
+        aligned = turn_towards(heading_to(self.pose.xz, self.pose.yaw, goal_xz), self.last_action, c.planner) is None
         self.blocked_turns = self.blocked_turns + 1 if aligned and not free else 0
         if self.blocked_turns > c.blocked_turns_forward:
             # the plan goes ahead but the map says the step is blocked (an inflated or stale cell): try the step;

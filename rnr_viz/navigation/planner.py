@@ -43,6 +43,11 @@ class PlannerConfig:
     """Carrot distance along the path, metres."""
     heading_tolerance: float = TURN_ANGLE / 2 + 1e-3
     """MOVE_FORWARD only when |heading error| is below this, radians."""
+    reversal_tolerance: float = TURN_ANGLE + 1e-3
+    """Right after a turn, a turn the other way only when |heading error| is above this, radians (else the heading
+    counts as reached): the two turns would cancel. Under actuation noise a turn is ~11.2 deg on average (ANS), more
+    than twice the 5 deg ``heading_tolerance``: an error of 5-6 deg then flips sign with every turn, and the agent
+    turned left-right-left on the spot (traced: 221 turns and 23 steps in the first 244 actions of apt_3002_9)."""
     body_radius: float = AGENT_RADIUS
     """Radius checked along the forward step, metres."""
     forward_step: float = FORWARD_STEP
@@ -198,13 +203,29 @@ def heading_to(pos_xz: Float[np.ndarray, "2"], yaw: float, target_xz: Float[np.n
     return wrap_angle(desired - yaw)
 
 
+def turn_towards(err: float, last_action: Action | None = None, cfg: PlannerConfig = PlannerConfig()
+                 ) -> Action | None:
+    """The turn that reduces a signed heading error ``err`` (radians, positive = to the left), or None when the
+    heading is close enough: within ``cfg.heading_tolerance``, or within ``cfg.reversal_tolerance`` when the turn
+    would undo ``last_action`` (a turn the other way: the heading was just crossed, and turning back would cross it
+    again; with the noisy ~11 deg turns a 5 deg tolerance otherwise cycles left-right on the spot)."""
+    if abs(err) <= cfg.heading_tolerance:
+        return None
+    turn = Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+    undo = {Action.TURN_LEFT: Action.TURN_RIGHT, Action.TURN_RIGHT: Action.TURN_LEFT}.get(last_action)
+    if turn == undo and abs(err) <= cfg.reversal_tolerance:
+        return None
+    return turn
+
+
 def steer(pos_xz: Float[np.ndarray, "2"], yaw: float, target_xz: Float[np.ndarray, "2"], forward_free: bool,
-          cfg: PlannerConfig = PlannerConfig()) -> Action:
-    """TURN towards ``target_xz`` until the heading error is within tolerance, then MOVE_FORWARD when the step is
-    free (else turn towards the target side)."""
+          cfg: PlannerConfig = PlannerConfig(), last_action: Action | None = None) -> Action:
+    """TURN towards ``target_xz`` until the heading is close enough (:func:`turn_towards`, which also keeps a turn
+    from undoing ``last_action``), then MOVE_FORWARD when the step is free (else turn towards the target side)."""
     err = heading_to(pos_xz, yaw, target_xz)
-    if abs(err) > cfg.heading_tolerance:
-        return Action.TURN_LEFT if err > 0 else Action.TURN_RIGHT
+    turn = turn_towards(err, last_action, cfg)
+    if turn is not None:
+        return turn
     if forward_free:
         return Action.MOVE_FORWARD
     return Action.TURN_LEFT if err >= 0 else Action.TURN_RIGHT

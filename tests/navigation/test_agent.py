@@ -12,6 +12,7 @@ from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.model.stopper import Stopper
 from rnr_viz.navigation.agent import NavAgentConfig, RNRNavAgent
+from rnr_viz.navigation.last_mile import LastMileConfig
 from rnr_viz.navigation.parts import stop_prob_from_stopper
 from rnr_viz.scene.types import Action
 from rnr_viz.tasks.episodes import make_episode
@@ -69,9 +70,11 @@ def test_direct_alignment_finds_the_goal_from_the_look_around(setup):
 
 def test_weak_direct_alignment_does_not_verify_a_stop(setup):
     """``stop_min_ncc`` above 1: no direct-alignment match is strong enough to verify a STOP, so the agent, standing at
-    the estimate, turns and looks (verify mode) instead of stopping on one."""
+    the estimate, turns and looks (verify mode) instead of stopping on one. Keypoint estimates are off (no view has a
+    million matches), else a keypoint match at the goal verifies the STOP and the case is not reached."""
     sim, ep, model = setup
-    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, render_check=False, stop_min_ncc=1.01))
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=12, render_check=False, stop_min_ncc=1.01,
+                                              last_mile=LastMileConfig(min_matches=10**6)))
     modes, stop_texts = [], []
     for rec in step_episode(sim, agent, ep, default_measures(max_steps=120), max_steps=120):
         modes.append(agent.view.mode)

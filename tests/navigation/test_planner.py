@@ -7,7 +7,8 @@ import pytest
 
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, UNSEEN
-from rnr_viz.navigation.planner import PlannerConfig, descend, heading_to, line_free, path_length, plan_path, steer
+from rnr_viz.navigation.planner import (PlannerConfig, descend, heading_to, line_free, path_length, plan_path, steer,
+                                        turn_towards)
 from rnr_viz.scene.types import Action
 
 
@@ -50,3 +51,38 @@ def test_steer():
     assert steer(p.xz, p.yaw, np.array([-1.0, -1.0]), True) == Action.TURN_LEFT  # -X is to the left
     assert steer(p.xz, p.yaw, np.array([1.0, -1.0]), True) == Action.TURN_RIGHT
     assert steer(p.xz, p.yaw, np.array([0.0, -1.0]), False) != Action.MOVE_FORWARD
+
+
+def test_turn_towards_does_not_undo_the_last_turn():
+    d = math.radians
+    assert turn_towards(d(3.0)) is None
+    assert turn_towards(d(6.0)) == Action.TURN_LEFT
+    assert turn_towards(d(-6.0)) == Action.TURN_RIGHT
+    assert turn_towards(d(6.0), Action.TURN_LEFT) == Action.TURN_LEFT  # the same way on: no reversal
+    assert turn_towards(d(-6.0), Action.TURN_LEFT) is None  # just crossed the heading: do not turn back
+    assert turn_towards(d(6.0), Action.TURN_RIGHT) is None
+    assert turn_towards(d(-12.0), Action.TURN_LEFT) == Action.TURN_RIGHT  # more than a turn off: turn back
+    assert turn_towards(d(-6.0), Action.MOVE_FORWARD) == Action.TURN_RIGHT
+    p = Pose2D.identity()  # looks along -Z; the target 6 deg to the right, right after a left turn: step forward
+    target = np.array([math.sin(d(6.0)), -math.cos(d(6.0))])
+    assert steer(p.xz, p.yaw, target, True, last_action=Action.TURN_LEFT) == Action.MOVE_FORWARD
+    assert steer(p.xz, p.yaw, target, True) == Action.TURN_RIGHT
+
+
+def test_turning_to_a_heading_with_noisy_11_degree_turns_settles():
+    """The ANS actuation noise turns ~11.2 deg per action: from a 5.5 deg error the plain 5 deg tolerance flips the
+    error's sign with every turn (a left-right cycle on the spot); not turning back ends it after one turn."""
+    turn = {Action.TURN_LEFT: math.radians(11.2), Action.TURN_RIGHT: -math.radians(11.2)}
+
+    def turns_to_settle(use_last: bool, err: float = math.radians(5.5), limit: int = 50) -> int:
+        last = None
+        for n in range(limit):
+            a = turn_towards(err, last if use_last else None)
+            if a is None:
+                return n
+            err -= turn[a]
+            last = a
+        return limit
+
+    assert turns_to_settle(use_last=False) == 50  # the cycle
+    assert turns_to_settle(use_last=True) == 1
