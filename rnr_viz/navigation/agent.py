@@ -159,7 +159,8 @@ class NavAgentConfig:
     stuck_distance: float = 0.3
     """... metres, its target is dropped (marked visited) and a recovery manoeuvre runs."""
     blocked_turns_forward: int = 2
-    """Aligned with the path but the forward step looks blocked this many times in a row: step forward anyway."""
+    """Aligned with the path but the forward step looks blocked this many times since the last forward step (the
+    turns in between, which can leave and regain the alignment, do not reset the count): step forward anyway."""
     window_margin: float = 1.5
     """Planning window margin around the touched cells, metres."""
     self_calibrate_odometry: bool = False
@@ -775,7 +776,7 @@ class RNRNavAgent:
         if stale:
             pc = self._replan()
         a_rc = self.occ.xz_to_cell(self.pose.xz) - pc["offset"]
-        raw = descend(pc["field"], tuple(a_rc))
+        raw = descend(pc["field"], tuple(a_rc), escape_cells=int(round(c.planner.escape_radius / s)))
         if len(raw) == 0:
             if self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
                 tm["planning"] = (time.perf_counter() - t0) * 1e3
@@ -787,16 +788,21 @@ class RNRNavAgent:
                 self.target = None
             tm["planning"] = (time.perf_counter() - t0) * 1e3
             return Action.TURN_LEFT
-        path = string_pull(raw, pc["trav"]) if stale else raw
+        trav = pc["trav"]
+        if not np.isfinite(pc["field"][a_rc[0], a_rc[1]]):
+            # the path escapes from inside an inflated obstacle: the line of sight starts at the escape radius
+            # (else the carrot is the escape cell next to the agent, whose bearing flips with every small move)
+            trav = _with_disc(trav, a_rc, int(round(c.planner.escape_radius / s)))
+        path = string_pull(raw, trav) if stale else raw
         self.view.path_xz = self.occ.cell_to_xz(path + pc["offset"])
-        goal_pt = carrot(raw, a_rc.astype(np.float64), pc["trav"], c.planner.lookahead / s)
+        goal_pt = carrot(raw, a_rc.astype(np.float64), trav, c.planner.lookahead / s)
         goal_xz = self.occ.cell_to_xz(goal_pt + pc["offset"]) if goal_pt is not None else self.target
         if len(raw) <= 1:
             goal_xz = self.target
         free = self._forward_free()
         action = steer(self.pose.xz, self.pose.yaw, goal_xz, free, c.planner, self.last_action)
         aligned = turn_towards(heading_to(self.pose.xz, self.pose.yaw, goal_xz), self.last_action, c.planner) is None
-        self.blocked_turns = self.blocked_turns + 1 if aligned and not free else 0
+        self.blocked_turns = blocked_count(self.blocked_turns, aligned, free, self.last_action)
         if self.blocked_turns > c.blocked_turns_forward:
             # the plan goes ahead but the map says the step is blocked (an inflated or stale cell): try the step;
             # a real obstacle then shows as a collision, is marked and re-planned around (else turn-back-and-forth
@@ -848,6 +854,25 @@ class RNRNavAgent:
         N = occ.shape[0]
         ok = (rc >= 0).all(1) & (rc < N).all(1)
         return not bool(occ[rc[ok, 0], rc[ok, 1]].any())
+
+
+def _with_disc(mask: np.ndarray, rc: np.ndarray, radius: int) -> np.ndarray:
+    """A copy of ``mask`` (R, C) bool with the disc of ``radius`` cells around ``rc`` (row, col) set."""
+    R, C = mask.shape
+    rr, cc = np.ogrid[:R, :C]
+    return mask | ((rr - int(rc[0])) ** 2 + (cc - int(rc[1])) ** 2 <= radius * radius)
+
+
+def blocked_count(count: int, aligned: bool, free: bool, last_action: Action | None) -> int:
+    """The number of times the agent was aligned with its path while the forward step looked blocked, since its
+    last forward step. Turns in between do not reset it: the blocked-step turn (:func:`planner.steer`) can take the
+    heading out of the tolerance and the next turn back into it, and a count of consecutive blocked steps then never
+    grows (measured: 37 actions turning left and right at the mouth of a 0.4 m passage with noise on)."""
+    if aligned and not free:
+        return count + 1
+    if last_action == Action.MOVE_FORWARD:
+        return 0
+    return count
 
 
 def _nearest_traversable(trav: np.ndarray, rc: np.ndarray, radius: int) -> np.ndarray:

@@ -48,6 +48,11 @@ class PlannerConfig:
     counts as reached): the two turns would cancel. Under actuation noise a turn is ~11.2 deg on average (ANS), more
     than twice the 5 deg ``heading_tolerance``: an error of 5-6 deg then flips sign with every turn, and the agent
     turned left-right-left on the spot (traced: 221 turns and 23 steps in the first 244 actions of apt_3002_9)."""
+    escape_radius: float = 0.25
+    """When the agent's own cell is not traversable (inside an inflated obstacle: a noisy pose, a narrow passage),
+    the path starts from the nearest traversable cell within this, metres (:func:`descend`); beyond it there is no
+    path. Without it the follower had no path and turned on the spot (traced with noise on: apt_3002_9 turned left
+    and right for 37 actions 1.2 m from the goal, at the mouth of a 0.4 m passage)."""
     body_radius: float = AGENT_RADIUS
     """Radius checked along the forward step, metres."""
     forward_step: float = FORWARD_STEP
@@ -94,16 +99,25 @@ def arrival_field(speed: Float[np.ndarray, "R C"], source_rc: tuple[int, int], c
     return out
 
 
-def descend(field: Float[np.ndarray, "R C"], start_rc: tuple[int, int], max_steps: int = 4000
-            ) -> Float[np.ndarray, "N 2"]:
+def descend(field: Float[np.ndarray, "R C"], start_rc: tuple[int, int], max_steps: int = 4000,
+            escape_cells: int = 0) -> Float[np.ndarray, "N 2"]:
     """Steepest descent over 8 neighbours from ``start_rc`` to the field's minimum (the source); (row, col) cells.
 
-    Returns an empty array when the start is unreachable (inf)."""
+    When the start is unreachable (inf: the agent stands inside an inflated obstacle, which a noisy pose or a narrow
+    passage makes common) and ``escape_cells`` > 0, the descent starts from the nearest reachable cell within that
+    many cells (the lowest field among the nearest), after the start cell. Returns an empty array when no start is
+    reachable."""
     R, C = field.shape
     r, c = int(start_rc[0]), int(start_rc[1])
-    if not (0 <= r < R and 0 <= c < C) or not np.isfinite(field[r, c]):
+    if not (0 <= r < R and 0 <= c < C):
         return np.zeros((0, 2))
     path = [(r, c)]
+    if not np.isfinite(field[r, c]):
+        esc = _escape_cell(field, (r, c), escape_cells)
+        if esc is None:
+            return np.zeros((0, 2))
+        r, c = esc
+        path.append((r, c))
     f = field
     for _ in range(max_steps):
         best, br, bc = f[r, c], r, c
@@ -116,6 +130,26 @@ def descend(field: Float[np.ndarray, "R C"], start_rc: tuple[int, int], max_step
         r, c = br, bc
         path.append((r, c))
     return np.array(path, np.float64)
+
+
+def _escape_cell(field: Float[np.ndarray, "R C"], rc: tuple[int, int], radius: int) -> tuple[int, int] | None:
+    """The reachable (finite) cell nearest ``rc`` within ``radius`` cells (ties: the lowest field), else None."""
+    if radius <= 0:
+        return None
+    R, C = field.shape
+    r0, r1 = max(0, rc[0] - radius), min(R, rc[0] + radius + 1)
+    c0, c1 = max(0, rc[1] - radius), min(C, rc[1] + radius + 1)
+    win = field[r0:r1, c0:c1]
+    rows, cols = np.nonzero(np.isfinite(win))
+    d2 = (rows + r0 - rc[0]) ** 2 + (cols + c0 - rc[1]) ** 2
+    ok = d2 <= radius * radius
+    if not ok.any():
+        return None
+    rows, cols, d2 = rows[ok], cols[ok], d2[ok]
+    near = d2 == d2.min()
+    rows, cols = rows[near], cols[near]
+    k = int(np.argmin(win[rows, cols]))
+    return int(rows[k] + r0), int(cols[k] + c0)
 
 
 def line_free(traversable: Bool[np.ndarray, "R C"], a_rc: Float[np.ndarray, "2"], b_rc: Float[np.ndarray, "2"]) -> bool:

@@ -516,3 +516,22 @@ def test_endgame_starts_when_the_actions_left_just_cover_the_travel(setup):
     travel = agent._travel_to(agent.pose.xz + 3.0 * agent.pose.forward_xz())
     assert 4.5 < travel < 5.5
     assert started(65) and not started(80) and not started(200)
+
+
+def test_blocked_steps_count_across_the_turns_between_them():
+    """Aligned but blocked -> a turn towards the target side, which can take the heading out of the tolerance; the
+    next turn brings it back. A count of consecutive blocked steps never reached the forward-anyway threshold (traced
+    with noise on: 37 actions turning left and right at a narrow passage); counted since the last forward step it
+    does, and a forward step resets it."""
+    from rnr_viz.navigation.agent import blocked_count
+    seq = [(True, False, Action.TURN_LEFT), (False, False, Action.TURN_RIGHT), (True, False, Action.TURN_LEFT),
+           (False, False, Action.TURN_RIGHT), (True, False, Action.TURN_LEFT)]
+    n = 0
+    counts = []
+    for aligned, free, last in seq:
+        n = blocked_count(n, aligned, free, last)
+        counts.append(n)
+    assert counts == [1, 1, 2, 2, 3] and counts[-1] > NavAgentConfig().blocked_turns_forward
+    assert blocked_count(2, False, True, Action.MOVE_FORWARD) == 0
+    assert blocked_count(2, True, True, Action.MOVE_FORWARD) == 0
+    assert blocked_count(2, False, False, Action.TURN_LEFT) == 2

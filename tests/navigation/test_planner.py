@@ -86,3 +86,22 @@ def test_turning_to_a_heading_with_noisy_11_degree_turns_settles():
 
     assert turns_to_settle(use_last=False) == 50  # the cycle
     assert turns_to_settle(use_last=True) == 1
+
+
+def test_descend_escapes_from_inside_an_inflated_obstacle():
+    """An agent standing inside the inflation of a wall (a noisy pose, a narrow passage) has no arrival time at its
+    own cell: without an escape radius there is no path; with one the path starts there, steps to the nearest
+    reachable cell and then descends to the source."""
+    st = np.full((40, 40), FREE, np.uint8)
+    st[:, 20] = OCCUPIED  # a wall; inflation 0.15 m = 3 cells either side
+    cfg = PlannerConfig(wall_margin=0.0)
+    plan = plan_path(st, (20, 5), (20, 5), 0.05, cfg)
+    start = (20, 19)  # next to the wall: inside its inflation (reachable from column 17 on)
+    assert not np.isfinite(plan.field[start])
+    assert len(descend(plan.field, start)) == 0
+    assert len(descend(plan.field, start, escape_cells=1)) == 0  # the nearest reachable cell is 2 cells away
+    path = descend(plan.field, start, escape_cells=5)
+    assert tuple(path[0]) == start and tuple(path[1]) == (20, 17)  # the nearest reachable cell, on the free side
+    assert tuple(path[-1]) == (20, 5) and np.isfinite(plan.field[tuple(path[1:].astype(int).T)]).all()
+    # a reachable start is unchanged by the radius
+    assert np.array_equal(descend(plan.field, (20, 12), escape_cells=5), descend(plan.field, (20, 12)))
