@@ -164,6 +164,12 @@ class Tracker:
         self.model, self.cfg = model, cfg
         self.generator = torch.Generator().manual_seed(cfg.seed)
 
+    def reseed(self, seed: int | list[int]) -> None:
+        """Restart the pixel-sampling stream from ``seed`` (an agent does it per episode: a tracker shared across
+        episodes otherwise tracks each episode with a stream that depends on the episodes run before it)."""
+        state = np.random.SeedSequence(seed).generate_state(1)  # (1,) uint32
+        self.generator = torch.Generator().manual_seed(int(state[0]))
+
     def valid_depth(self, depth: Float[torch.Tensor, "H W"]) -> torch.Tensor:
         """(H * W,) bool: depth in (0, max_depth)."""
         return ((depth > 0) & (depth < self.cfg.max_depth)).reshape(-1)

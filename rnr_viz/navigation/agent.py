@@ -259,6 +259,9 @@ class RNRNavAgent:
         self.occ = OccupancyMap(self.cfg.occupancy)
         key = episode.episode_id.encode() if episode is not None else b""
         self.rng = np.random.default_rng([self.cfg.seed, *key])
+        reseed = getattr(self.tracker, "reseed", None)  # a tracker is shared across episodes (nav_factory caches it)
+        if reseed is not None:
+            reseed([self.cfg.seed, *key])
         self.pose = Pose2D.identity()
         self.calibrator = (new_calibrator(getattr(self.tracker, "cfg", TrackerConfig()), enabled=True)
                            if self.cfg.self_calibrate_odometry and self.tracker is not None else None)

@@ -54,6 +54,10 @@ class TrackerAdapter:
         """The wrapped tracker's ``TrackerConfig`` (the agent's odometry calibrator takes its settings)."""
         return self.tracker.cfg
 
+    def reseed(self, seed: int | list[int]) -> None:
+        """Restart the wrapped tracker's random pixel sampling (per episode)."""
+        self.tracker.reseed(seed)
+
     def track(self, state: MapState, prior: Pose2D, rgb: np.ndarray, depth: np.ndarray) -> Pose2D:
         self.last_skipped = True
         if not bool((state.counts > 0).any()):

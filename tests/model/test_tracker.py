@@ -388,3 +388,17 @@ def test_self_calibrating_mapper_only_learns_from_tracked_steps(box_room):
     mapper.reset(obs[0].rgb, obs[0].depth)  # a new map forgets the calibration
     assert mapper.calibrator.counts["forward"] == 0
     assert TrackedMapper(model, Tracker(model, TrackerConfig())).calibrator is None  # off by default
+
+
+def test_reseed_restarts_the_pixel_stream():
+    """A tracker shared across episodes (the agent factory caches one) samples the same pixels for an episode
+    whatever ran before it, once reseeded with that episode's seed."""
+    depth = torch.full((32, 32), 2.0)
+    fresh, used = Tracker(None, TrackerConfig(pixels=64)), Tracker(None, TrackerConfig(pixels=64))
+    for _ in range(3):
+        used.sample_pixels(depth)  # an earlier episode's draws
+    fresh.reseed([0, 7]), used.reseed([0, 7])
+    a, b = fresh.sample_pixels(depth), used.sample_pixels(depth)
+    assert torch.equal(a, b)
+    used.reseed([0, 8])
+    assert not torch.equal(used.sample_pixels(depth), fresh.sample_pixels(depth))

@@ -535,3 +535,25 @@ def test_blocked_steps_count_across_the_turns_between_them():
     assert blocked_count(2, False, True, Action.MOVE_FORWARD) == 0
     assert blocked_count(2, True, True, Action.MOVE_FORWARD) == 0
     assert blocked_count(2, False, False, Action.TURN_LEFT) == 2
+
+
+def test_reset_reseeds_a_shared_tracker_per_episode(setup):
+    """The factory shares one tracker across a worker's episodes: reset restarts its random stream from the episode
+    (an episode's result under noise then does not depend on the episodes run before it in the same worker)."""
+    sim, ep, model = setup
+
+    class _Recorder(_TruthTracker):
+        def __init__(self, sim, start):
+            super().__init__(sim, start)
+            self.seeds = []
+
+        def reseed(self, seed):
+            self.seeds.append(list(seed))
+
+    tracker = _Recorder(sim, ep.start)
+    agent = RNRNavAgent(model, NavAgentConfig(), tracker=tracker)
+    other = make_episode("box_1", "box", ep.start, ep.goal, 0.0, ep.geodesic_distance)
+    goal = sim.observe(ep.goal)
+    for e in (ep, other, ep):
+        agent.reset(e, *goal)
+    assert tracker.seeds[0] == tracker.seeds[2] != tracker.seeds[1]
