@@ -97,6 +97,12 @@ class NavAgentConfig:
     """STOP when the estimated distance to the last-mile goal is below this, metres."""
     stop_radius_blocked: float = 0.8
     """... or below this when the goal cannot be approached further (unreachable / repeated collisions), metres."""
+    approach_unreachable_goal: bool = False
+    """When the goal estimate has no path from the agent (the noisy map closes it in), plan to the reachable cell
+    nearest it instead (if that is >= 0.1 m nearer than the agent), and verify a STOP there when it is within
+    ``stop_radius_blocked``; off: turn on the spot until the estimate is dropped. Traced with noise on (apt_3002_9,
+    reseeded tracker): 11 turns on the spot 1.2 m from an accurate estimate, then "candidate lost". Not yet measured
+    on the test episodes: off by default."""
     verify_stop: bool = True
     """Our addition: STOP only on a match made at this very step that puts the goal within ``verify_distance``; when
     there is none, turn to the estimated goal heading and look; still none: the estimate is rejected (a wrong PnP
@@ -796,6 +802,10 @@ class RNRNavAgent:
             # the path escapes from inside an inflated obstacle: the line of sight starts at the escape radius
             # (else the carrot is the escape cell next to the agent, whose bearing flips with every small move)
             trav = _with_disc(trav, a_rc, int(round(c.planner.escape_radius / s)))
+        if pc.get("substitute") is not None and len(raw) <= 2 and self.goal_est is not None \
+                and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
+            tm["planning"] = (time.perf_counter() - t0) * 1e3
+            return self._stop_or_verify(tm)  # as near the unreachable estimate as the map allows
         path = string_pull(raw, trav) if stale else raw
         self.view.path_xz = self.occ.cell_to_xz(path + pc["offset"])
         goal_pt = carrot(raw, a_rc.astype(np.float64), trav, c.planner.lookahead / s)
@@ -833,12 +843,21 @@ class RNRNavAgent:
         return arrival_field(speed, tuple(g_rc), s), speed, np.array([r0, c0])
 
     def _replan(self) -> dict:
+        c = self.cfg
         field_, speed, offset = self._field_to(self.target)
         trav = speed > 0
         a_rc = self.occ.xz_to_cell(self.pose.xz) - offset
+        substitute = None
+        escape = int(round(c.planner.escape_radius / c.occupancy.cell_size))
+        if (c.approach_unreachable_goal and self.goal_est is not None and np.array_equal(self.target, self.goal_est)
+                and len(descend(field_, tuple(a_rc), max_steps=1, escape_cells=escape)) == 0):
+            substitute = nearest_reachable(speed, a_rc, self.occ.xz_to_cell(self.target) - offset, escape,
+                                           c.occupancy.cell_size)
+            if substitute is not None:
+                field_ = arrival_field(speed, tuple(substitute), c.occupancy.cell_size)
         trav[a_rc[0], a_rc[1]] = True
         self.plan_cache = {"t": self.t, "target": self.target.copy(), "field": field_, "trav": trav,
-                           "offset": offset}
+                           "offset": offset, "substitute": substitute}
         return self.plan_cache
 
     def _forward_free(self) -> bool:
@@ -857,6 +876,23 @@ class RNRNavAgent:
         N = occ.shape[0]
         ok = (rc >= 0).all(1) & (rc < N).all(1)
         return not bool(occ[rc[ok, 0], rc[ok, 1]].any())
+
+
+def nearest_reachable(speed: np.ndarray, agent_rc: np.ndarray, goal_rc: np.ndarray, escape_cells: int,
+                      cell_size: float, min_gain: float = 0.1) -> np.ndarray | None:
+    """The cell reachable from the agent (``speed`` (R, C) > 0 cells, fast marching from the agent's cell or the
+    nearest traversable one within ``escape_cells``) nearest ``goal_rc`` (ties: the nearer to the agent), if it is at
+    least ``min_gain`` metres nearer the goal than the agent is; else None. (row, col) cells."""
+    start = _nearest_traversable(speed > 0, np.asarray(agent_rc), escape_cells)
+    if not speed[start[0], start[1]] > 0:
+        return None
+    from_agent = arrival_field(speed, (int(start[0]), int(start[1])), cell_size)
+    cand = np.argwhere(np.isfinite(from_agent))
+    d_goal = np.linalg.norm(cand - np.asarray(goal_rc)[None], axis=1)
+    best = np.lexsort((from_agent[cand[:, 0], cand[:, 1]], d_goal))[0]
+    if (np.linalg.norm(np.asarray(agent_rc) - goal_rc) - d_goal[best]) * cell_size < min_gain:
+        return None
+    return cand[best]
 
 
 def _with_disc(mask: np.ndarray, rc: np.ndarray, radius: int) -> np.ndarray:

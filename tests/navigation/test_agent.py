@@ -557,3 +557,20 @@ def test_reset_reseeds_a_shared_tracker_per_episode(setup):
     for e in (ep, other, ep):
         agent.reset(e, *goal)
     assert tracker.seeds[0] == tracker.seeds[2] != tracker.seeds[1]
+
+
+def test_nearest_reachable_cell_to_an_enclosed_goal():
+    """A goal estimate inside a closed ring of walls (a noisy map can close a room in): the reachable cell nearest
+    it lies just outside the ring's inflation, on the agent's side; none when it would bring the agent no nearer."""
+    from rnr_viz.navigation.agent import nearest_reachable
+    from rnr_viz.navigation.occupancy import FREE, OCCUPIED
+    from rnr_viz.navigation.planner import PlannerConfig, speed_map
+
+    st = np.full((60, 60), FREE, np.uint8)
+    st[20, 20:41] = st[40, 20:41] = OCCUPIED
+    st[20:41, 20] = st[20:41, 40] = OCCUPIED  # a closed square ring around (30, 30)
+    speed = speed_map(st, 0.05, PlannerConfig(wall_margin=0.0))
+    sub = nearest_reachable(speed, np.array([30, 5]), np.array([30, 30]), escape_cells=5, cell_size=0.05)
+    assert sub is not None and speed[sub[0], sub[1]] > 0
+    assert tuple(sub) == (30, 17)  # the first column outside the 0.15 m (3-cell) inflation of the wall at 20
+    assert nearest_reachable(speed, np.array([30, 17]), np.array([30, 30]), 5, 0.05) is None  # already there
