@@ -35,8 +35,8 @@ from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, Occupa
 from rnr_viz.navigation.parts import (AgentView, LatentScoreFn, PoseTracker, QueryMap, StopProbFn, build_query,
                                       to_tensors)
 from rnr_viz.navigation.render_check import GoalRenderCheck, RenderCheckConfig
-from rnr_viz.navigation.planner import (PlannerConfig, arrival_field, carrot, descend, heading_to, speed_map, steer,
-                                        string_pull, turn_towards)
+from rnr_viz.navigation.planner import (PlannerConfig, arrival_field, carrot, descend, heading_to, nearest_cell,
+                                        speed_map, steer, string_pull, turn_towards)
 from rnr_viz.navigation.voronoi import GraphConfig, build_graph
 from rnr_viz.scene.types import Action, Observation
 
@@ -920,12 +920,8 @@ def _nearest_traversable(trav: np.ndarray, rc: np.ndarray, radius: int) -> np.nd
     r, c = int(np.clip(rc[0], 0, R - 1)), int(np.clip(rc[1], 0, C - 1))
     if trav[r, c]:
         return np.array([r, c])
-    r0, r1, c0, c1 = max(0, r - radius), min(R, r + radius + 1), max(0, c - radius), min(C, c + radius + 1)
-    cand = np.argwhere(trav[r0:r1, c0:c1])
-    if len(cand) == 0:
-        return np.array([r, c])
-    cand = cand + (r0, c0)
-    return cand[int(np.argmin(np.linalg.norm(cand - (r, c), axis=1)))]
+    cell = nearest_cell(trav, (r, c), radius)
+    return np.array([r, c]) if cell is None else cell
 
 
 def _how(res: LastMileResult) -> str:

@@ -132,24 +132,30 @@ def descend(field: Float[np.ndarray, "R C"], start_rc: tuple[int, int], max_step
     return np.array(path, np.float64)
 
 
+def nearest_cell(mask: Bool[np.ndarray, "R C"], rc: tuple[int, int], radius: int, disc: bool = False,
+                 cost: Float[np.ndarray, "R C"] | None = None) -> np.ndarray | None:
+    """The ``mask`` cell nearest ``rc`` (row, col) within ``radius`` cells (the square window, or the disc when
+    ``disc``); ties: the lowest ``cost``, else the first in row-major order. None when there is none."""
+    R, C = mask.shape
+    r0, r1 = max(0, rc[0] - radius), min(R, rc[0] + radius + 1)
+    c0, c1 = max(0, rc[1] - radius), min(C, rc[1] + radius + 1)
+    cand = np.argwhere(mask[r0:r1, c0:c1]) + (r0, c0)
+    d2 = ((cand - np.asarray(rc)[None]) ** 2).sum(1)
+    if disc:
+        cand, d2 = cand[d2 <= radius * radius], d2[d2 <= radius * radius]
+    if len(cand) == 0:
+        return None
+    near = cand[d2 == d2.min()]
+    k = 0 if cost is None else int(np.argmin(cost[near[:, 0], near[:, 1]]))
+    return near[k]
+
+
 def _escape_cell(field: Float[np.ndarray, "R C"], rc: tuple[int, int], radius: int) -> tuple[int, int] | None:
     """The reachable (finite) cell nearest ``rc`` within ``radius`` cells (ties: the lowest field), else None."""
     if radius <= 0:
         return None
-    R, C = field.shape
-    r0, r1 = max(0, rc[0] - radius), min(R, rc[0] + radius + 1)
-    c0, c1 = max(0, rc[1] - radius), min(C, rc[1] + radius + 1)
-    win = field[r0:r1, c0:c1]
-    rows, cols = np.nonzero(np.isfinite(win))
-    d2 = (rows + r0 - rc[0]) ** 2 + (cols + c0 - rc[1]) ** 2
-    ok = d2 <= radius * radius
-    if not ok.any():
-        return None
-    rows, cols, d2 = rows[ok], cols[ok], d2[ok]
-    near = d2 == d2.min()
-    rows, cols = rows[near], cols[near]
-    k = int(np.argmin(win[rows, cols]))
-    return int(rows[k] + r0), int(cols[k] + c0)
+    cell = nearest_cell(np.isfinite(field), rc, radius, disc=True, cost=field)
+    return None if cell is None else (int(cell[0]), int(cell[1]))
 
 
 def line_free(traversable: Bool[np.ndarray, "R C"], a_rc: Float[np.ndarray, "2"], b_rc: Float[np.ndarray, "2"]) -> bool:
