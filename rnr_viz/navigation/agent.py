@@ -28,7 +28,7 @@ from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gr
 from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
                                            select_node)
 from rnr_viz.model.tracker import TrackerConfig, calibrated_track, new_calibrator
-from rnr_viz.navigation.frontier import FrontierConfig, select_frontier
+from rnr_viz.navigation.frontier import FrontierConfig, frontier_targets, select_frontier
 from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
                                          goal_in_map, goal_yaw_in_map)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, OccupancyConfig, OccupancyMap
@@ -721,10 +721,13 @@ class RNRNavAgent:
         occupied = (state == OCCUPIED) | blocked
         g = build_graph(state == FREE, occupied, s, c.graph)
         tm["graph"] = (time.perf_counter() - t0) * 1e3
-        nodes_xz = self.occ.cell_to_xz(g.nodes + offset)
-        rc = np.rint(g.nodes).astype(np.int64)
+        nodes = g.nodes  # (K, 2) grid (row, col); frontier nodes appended after the graph's (edges index the graph's)
+        if c.exploration.frontier_nodes:
+            nodes = np.concatenate([nodes.reshape(-1, 2), frontier_targets(state, dist, c.frontier)])
+        nodes_xz = self.occ.cell_to_xz(nodes + offset)
+        rc = np.rint(nodes).astype(np.int64)
         d = dist[rc[:, 0], rc[:, 1]] if len(rc) else np.zeros(0)
-        expl = exploration_scores(state, g.nodes, s, c.exploration.n_rays, c.exploration.ray_length)
+        expl = exploration_scores(state, nodes, s, c.exploration.n_rays, c.exploration.ray_length)
         lat = np.zeros(len(rc))
         heat = None
         if self.latent_score_fn is not None and c.exploration.mode != "exploration" and len(rc):
@@ -750,7 +753,7 @@ class RNRNavAgent:
             return None
         if keep is not None and keeps_target(sc, nodes_xz, keep, c.exploration.reach_radius, c.retarget_margin):
             return keep
-        return g.nodes[sc.chosen]
+        return nodes[sc.chosen]
 
     def _record_peak(self, heat: np.ndarray, score_fn: LatentScoreFn | None) -> None:
         """Store the heatmap's smoothed peak, its mass within 1 m and F_loc's heading (for ``latent_look``)."""

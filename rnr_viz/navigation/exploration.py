@@ -48,6 +48,11 @@ class ExplorationConfig:
     """Which scores count (the ablations)."""
     latent_only_distance_weight: float = 0.05
     """Distance tie-break weight in mode "latent"."""
+    frontier_nodes: bool = False
+    """Our optional addition (off by default): besides the graph's junctions and endpoints, each frontier cluster's
+    nearest reachable cell (``frontier.frontier_targets``) is a candidate node, scored the same way. The skeleton's
+    nodes lie inside the seen free space, often short of its boundary with the unseen; the frontier baseline,
+    which goes to that boundary, matched the graph explorer with the latent score (NAVIGATION.md)."""
 
 
 @dataclass

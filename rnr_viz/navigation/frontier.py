@@ -42,6 +42,30 @@ def frontier_clusters(mask: Bool[np.ndarray, "R C"], min_cluster: int = 5) -> li
     return [idx[labels == k] for k in range(1, n + 1) if sizes[k] >= min_cluster]
 
 
+def frontier_targets(state: UInt8[np.ndarray, "R C"], distance: Float[np.ndarray, "R C"],
+                     cfg: FrontierConfig = FrontierConfig()) -> Float[np.ndarray, "F 2"]:
+    """Per frontier cluster its nearest reachable cell at least ``cfg.min_distance`` from the agent (geodesic), as
+    (row, col); clusters with no such cell give none. Sorted by distance, nearest first.
+
+    Args:
+        state: UNSEEN / FREE / OCCUPIED grid.
+        distance: arrival field from the agent on the same grid, metres (inf = unreachable).
+        cfg: parameters.
+    """
+    cells, dists = [], []
+    for cl in frontier_clusters(frontier_mask(state), cfg.min_cluster):
+        d = distance[cl[:, 0], cl[:, 1]]
+        d = np.where(d >= cfg.min_distance, d, np.inf)
+        k = int(np.argmin(d))
+        if np.isfinite(d[k]):
+            cells.append(cl[k])
+            dists.append(float(d[k]))
+    if not cells:
+        return np.zeros((0, 2))
+    order = np.argsort(np.asarray(dists), kind="stable")
+    return np.asarray(cells, np.float64)[order]
+
+
 def select_frontier(state: UInt8[np.ndarray, "R C"], distance: Float[np.ndarray, "R C"],
                     cfg: FrontierConfig = FrontierConfig(), cell_size: float = 0.05) -> np.ndarray | None:
     """The (row, col) of the nearest reachable frontier cell of any cluster (distance: geodesic field from the
@@ -53,14 +77,8 @@ def select_frontier(state: UInt8[np.ndarray, "R C"], distance: Float[np.ndarray,
         cfg: parameters.
         cell_size: unused placeholder for symmetry with the graph explorer (metres per cell).
     """
-    best, best_d = None, np.inf
-    for cl in frontier_clusters(frontier_mask(state), cfg.min_cluster):
-        d = distance[cl[:, 0], cl[:, 1]]
-        d = np.where(d >= cfg.min_distance, d, np.inf)
-        k = int(np.argmin(d))
-        if d[k] < best_d:
-            best, best_d = cl[k].astype(np.float64), float(d[k])
-    return best
+    targets = frontier_targets(state, distance, cfg)
+    return targets[0] if len(targets) else None
 
 
 def frontier_agent(model, cfg=None, tracker=None, stop_prob_fn=None):

@@ -574,3 +574,34 @@ def test_nearest_reachable_cell_to_an_enclosed_goal():
     assert sub is not None and speed[sub[0], sub[1]] > 0
     assert tuple(sub) == (30, 17)  # the first column outside the 0.15 m (3-cell) inflation of the wall at 20
     assert nearest_reachable(speed, np.array([30, 17]), np.array([30, 30]), 5, 0.05) is None  # already there
+
+
+@pytest.mark.parametrize("frontier_nodes", [False, True])
+def test_frontier_nodes_join_the_graphs_candidates(setup, frontier_nodes):
+    """With ``exploration.frontier_nodes`` each reachable frontier cluster's nearest cell is scored beside the
+    graph's junctions and endpoints (appended after them); off, only the graph's nodes are."""
+    from rnr_viz.navigation.frontier import frontier_targets
+    from rnr_viz.navigation.occupancy import FREE, OCCUPIED, UNSEEN
+    from rnr_viz.navigation.planner import arrival_field, speed_map
+    from rnr_viz.navigation.voronoi import build_graph
+
+    sim, ep, model = setup
+    cfg = NavAgentConfig()
+    cfg = replace(cfg, exploration=replace(cfg.exploration, frontier_nodes=frontier_nodes))
+    agent = RNRNavAgent(model, cfg)
+    agent.reset(ep, *sim.observe(ep.goal))
+    st = np.full((60, 60), OCCUPIED, np.uint8)
+    st[10:50, 10:50] = FREE
+    st[25:35, 50:60] = UNSEEN  # an opening to the east
+    blocked = np.zeros(st.shape, bool)
+    dist = arrival_field(speed_map(st, 0.05, cfg.planner, blocked), (30, 20), 0.05)
+    n_graph = len(build_graph(st == FREE, st == OCCUPIED, 0.05, cfg.graph).nodes)
+    fr = frontier_targets(st, dist, cfg.frontier)
+    assert n_graph > 0 and len(fr) == 1
+    chosen = agent._graph_target(st, blocked, dist, (0, 0), {})
+    scores = agent.view.scores["total"]
+    assert len(scores) == len(agent.view.nodes_xz) == n_graph + (len(fr) if frontier_nodes else 0)
+    assert chosen is not None
+    if frontier_nodes:
+        np.testing.assert_allclose(agent.view.nodes_xz[-1], agent.occ.cell_to_xz(fr[0]))
+        assert agent.view.scores["exploration"][-1] == agent.view.scores["exploration"].max()  # at the unseen

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from rnr_viz.navigation.frontier import FrontierConfig, frontier_clusters, frontier_mask, select_frontier
+from rnr_viz.navigation.frontier import (FrontierConfig, frontier_clusters, frontier_mask, frontier_targets,
+                                        select_frontier)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, UNSEEN
 
 
@@ -33,6 +34,25 @@ def test_nearest_reachable():
     t2 = select_frontier(st, dist_blocked, FrontierConfig(min_cluster=3, min_distance=0.1))
     assert t2 is not None and t2[1] < 20
     assert select_frontier(st, np.full(st.shape, np.inf)) is None
+
+
+def test_frontier_targets_one_per_reachable_cluster_nearest_first():
+    st = _grid()
+    yy, xx = np.mgrid[:60, :60]
+    dist = np.hypot(yy - 30, xx - 40) * 0.05
+    cfg = FrontierConfig(min_cluster=3, min_distance=0.1)
+    t = frontier_targets(st, dist, cfg)
+    assert t.shape == (2, 2)
+    assert t[0][1] == 49 and t[1][1] < 20  # the east opening (0.45 m) before the west one
+    np.testing.assert_array_equal(t[0], select_frontier(st, dist, cfg))
+    assert dist[int(t[0][0]), int(t[0][1])] == dist[frontier_mask(st) & (xx >= 45)].min()
+    dist_blocked = dist.copy()
+    dist_blocked[:, 45:] = np.inf
+    t2 = frontier_targets(st, dist_blocked, cfg)
+    assert t2.shape == (1, 2) and t2[0][1] < 20
+    near = np.where(dist < 0.6, dist, np.inf)  # only cells within 0.6 m reachable: the east cluster
+    assert frontier_targets(st, near, FrontierConfig(min_cluster=3, min_distance=0.5)).shape == (1, 2)
+    assert frontier_targets(st, near, FrontierConfig(min_cluster=3, min_distance=0.7)).shape == (0, 2)
 
 
 def test_frontier_agent_explores(box_room):
