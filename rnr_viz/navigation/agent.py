@@ -25,8 +25,8 @@ from rnr_viz.geometry.grid import cell_to_map_xz
 from rnr_viz.geometry.transforms import Pose2D, wrap_angle
 from rnr_viz.model.rnr_map import RNRMap
 from rnr_viz.navigation.direct_align import DirectAlignConfig, DirectAligner, gray_image
-from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
-                                           select_node)
+from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, inhibit_visited, keeps_target,
+                                           latent_scores, select_node)
 from rnr_viz.model.tracker import TrackerConfig, calibrated_track, new_calibrator
 from rnr_viz.navigation.frontier import FrontierConfig, frontier_targets, select_frontier
 from rnr_viz.navigation.last_mile import (GoalMatcher, GoalVoter, LastMileConfig, LastMileResult, VoteConfig,
@@ -734,6 +734,7 @@ class RNRNavAgent:
             t1 = time.perf_counter()
             heat = self.latent_score_fn(self.map_state, self.query)
             lat = latent_scores(heat, nodes_xz, c.exploration.latent_sigma, self.model.cfg.map.cell_size)
+            lat = inhibit_visited(lat, nodes_xz, np.asarray(self.visited), c.exploration.latent_inhibit_radius)
             tm["localization"] = (time.perf_counter() - t1) * 1e3
         if c.latent_look or c.corroborated_inliers < c.last_mile.min_inliers:  # the peak's only users (off by default)
             if self.look_score_fn is not None:

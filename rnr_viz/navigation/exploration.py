@@ -48,6 +48,14 @@ class ExplorationConfig:
     """Which scores count (the ablations)."""
     latent_only_distance_weight: float = 0.05
     """Distance tie-break weight in mode "latent"."""
+    latent_inhibit_radius: float = 0.0
+    """Our optional addition (0 = off): inhibition of return for the latent score. A node within this distance
+    (metres) of an exploration target the agent has reached or given up (``RNRNavAgent.visited``) gets latent score 0,
+    after the normalisation (so the other nodes keep their share of the maximum). Why: the scores are recomputed as
+    the map grows and the graph's nodes move, so nodes a little off a reached latent peak kept the pull of the peak:
+    a traced curved test timeout (apt_3001_2) went to a wrong peak 11.4 m from its goal by step 143 and spent its
+    other 330 actions among nodes within 1 m of it (latent 0.4-1.0, exploration 0-0.05) while a node with
+    exploration 0.45 lay 3 m from the goal; the frontier baseline found that goal in 124 actions."""
     frontier_nodes: bool = False
     """Our optional addition (off by default): besides the graph's junctions and endpoints, each frontier cluster's
     nearest reachable cell (``frontier.frontier_targets``) is a candidate node, scored the same way. The skeleton's
@@ -119,6 +127,24 @@ def latent_scores(heatmap: Float[np.ndarray, "Hm Wm"], nodes_xz: Float[np.ndarra
     out[ok] = h[rc[ok, 0], rc[ok, 1]]
     m = out.max()
     return out / m if m > 0 else out
+
+
+def inhibit_visited(latent: Float[np.ndarray, "K"], nodes_xz: Float[np.ndarray, "K 2"],
+                    visited_xz: Float[np.ndarray, "V 2"], radius: float) -> Float[np.ndarray, "K"]:
+    """Latent scores with the nodes within ``radius`` (metres) of any visited target set to 0 (unchanged when
+    ``radius`` <= 0 or nothing is visited).
+
+    Args:
+        latent: latent scores in [0, 1].
+        nodes_xz: node positions, map frame, metres.
+        visited_xz: reached or abandoned exploration targets, map frame, metres.
+        radius: inhibition radius, metres.
+    """
+    visited_xz = np.asarray(visited_xz, np.float64).reshape(-1, 2)
+    if radius <= 0 or len(visited_xz) == 0 or len(latent) == 0:
+        return latent
+    near = (np.linalg.norm(np.asarray(nodes_xz)[:, None] - visited_xz[None], axis=-1) < radius).any(axis=1)
+    return np.where(near, 0.0, latent)
 
 
 def select_node(exploration: Float[np.ndarray, "K"], distance: Float[np.ndarray, "K"], latent: Float[np.ndarray, "K"],

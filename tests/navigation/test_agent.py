@@ -605,3 +605,57 @@ def test_frontier_nodes_join_the_graphs_candidates(setup, frontier_nodes):
     if frontier_nodes:
         np.testing.assert_allclose(agent.view.nodes_xz[-1], agent.occ.cell_to_xz(fr[0]))
         assert agent.view.scores["exploration"][-1] == agent.view.scores["exploration"].max()  # at the unseen
+
+
+class _PeakAt:
+    """A LatentScoreFn stand-in: a heatmap peaked at one map-frame position, no heading."""
+
+    last_yaw = None
+
+    def __init__(self, xz) -> None:
+        from rnr_viz.geometry.grid import map_xz_to_cell
+
+        self.rc = map_xz_to_cell(np.asarray(xz, np.float64))
+
+    def __call__(self, state, query) -> np.ndarray:
+        h = np.zeros(tuple(state.counts.shape))
+        h[self.rc[0], self.rc[1]] = 1.0
+        return h
+
+
+@pytest.mark.parametrize("radius", [0.0, 1.0])
+def test_latent_inhibition_of_return_in_the_agent(setup, radius):
+    """With ``exploration.latent_inhibit_radius`` the nodes near a visited exploration target score no latent score
+    in the agent's node scoring (the heatmap peaks there); off, they keep it."""
+    from rnr_viz.navigation.occupancy import FREE, OCCUPIED
+    from rnr_viz.navigation.planner import arrival_field, speed_map
+
+    sim, ep, model = setup
+    cfg = NavAgentConfig()
+    cfg = replace(cfg, exploration=replace(cfg.exploration, latent_inhibit_radius=radius))
+    st = np.full((80, 80), OCCUPIED, np.uint8)  # a cross of corridors: 5 nodes (the junction, 4 ends)
+    st[35:45, 5:75] = FREE
+    st[5:75, 35:45] = FREE
+    half = cfg.occupancy.cells // 2
+    offset = (half - 40, half - 40)  # the window's centre at the map origin
+    from rnr_viz.geometry.grid import cell_to_map_xz
+
+    east_end = cell_to_map_xz(np.array([39.5, 70.0]) + offset, cfg.occupancy.cells, cfg.occupancy.cell_size)
+    agent = RNRNavAgent(model, cfg, latent_score_fn=_PeakAt(east_end))
+    agent.reset(ep, *sim.observe(ep.goal))
+    blocked = np.zeros(st.shape, bool)
+    dist = arrival_field(speed_map(st, 0.05, cfg.planner, blocked), (40, 40), 0.05)
+    agent._graph_target(st, blocked, dist, offset, {})
+    lat0 = agent.view.scores["latent"].copy()
+    nodes = agent.view.nodes_xz
+    peak = nodes[int(np.argmax(lat0))]
+    near = np.linalg.norm(nodes - peak[None], axis=1) < 1.0
+    assert len(nodes) == 5 and lat0.max() == pytest.approx(1.0) and np.linalg.norm(peak - east_end) < 0.3
+    assert 0 < near.sum() < len(nodes) and lat0[~near].max() > 0
+    agent.visited = [peak.copy()]
+    agent._graph_target(st, blocked, dist, offset, {})
+    lat1 = agent.view.scores["latent"]
+    if radius > 0:
+        assert np.all(lat1[near] == 0.0) and np.array_equal(lat1[~near], lat0[~near])
+    else:
+        np.testing.assert_array_equal(lat1, lat0)

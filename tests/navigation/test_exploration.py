@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, keeps_target, latent_scores,
-                                           select_node)
+from rnr_viz.navigation.exploration import (ExplorationConfig, exploration_scores, inhibit_visited, keeps_target,
+                                           latent_scores, select_node)
 from rnr_viz.navigation.occupancy import FREE, OCCUPIED, UNSEEN
 
 
@@ -36,6 +36,20 @@ def test_latent_scores_normalised():
     nodes = np.array([[1.5, 0.0], [0.0, 0.0], [-3.0, 0.0]])
     s = latent_scores(heat, nodes, sigma=0.5)
     assert s[0] == pytest.approx(1.0) and s[0] > s[1] > s[2] >= 0.0
+
+
+def test_inhibit_visited_zeroes_latent_near_visited_targets_only():
+    """Inhibition of return: nodes within the radius of a visited target lose their latent score, the others keep
+    theirs (no re-normalisation); radius 0 or no visited target leaves the scores as they are."""
+    lat = np.array([1.0, 0.8, 0.5, 0.3])
+    nodes = np.array([[0.0, 0.0], [0.9, 0.0], [1.1, 0.0], [5.0, 5.0]])
+    visited = np.array([[0.0, 0.0]])
+    np.testing.assert_array_equal(inhibit_visited(lat, nodes, visited, 1.0), [0.0, 0.0, 0.5, 0.3])
+    np.testing.assert_array_equal(inhibit_visited(lat, nodes, np.array([[0.0, 0.0], [5.0, 4.5]]), 1.0),
+                                  [0.0, 0.0, 0.5, 0.0])
+    np.testing.assert_array_equal(inhibit_visited(lat, nodes, visited, 0.0), lat)
+    np.testing.assert_array_equal(inhibit_visited(lat, nodes, np.zeros((0, 2)), 1.0), lat)
+    np.testing.assert_array_equal(inhibit_visited(lat, nodes, np.asarray([]), 1.0), lat)  # agent.visited == []
 
 
 def test_select_modes():
