@@ -10,11 +10,16 @@ latent score's best node to the goal at each re-scoring (median), and the chosen
 """
 import json
 import sys
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from rnr_viz.eval import EvalConfig, SimulatorPool, prepare_episode
+from rnr_viz.geometry.grid import cell_to_map_xz, map_xz_to_cell
+from rnr_viz.navigation.parts import load_localizer_or_none
+from rnr_viz.training.loc_data import nearest_observed_cell
 from rnr_viz.tasks.episodes import load_episodes
 from rnr_viz.tasks.measures import default_measures
 from rnr_viz.tasks.runner import step_episode
@@ -26,12 +31,9 @@ eps = {e.episode_id: e for e in load_episodes(sys.argv[3] if len(sys.argv) > 3 e
 agent_name = sys.argv[4] if len(sys.argv) > 4 else "rnr"
 cfg = EvalConfig(agent=agent_name)
 if len(sys.argv) > 5:
-    from dataclasses import replace
     cfg = replace(cfg, nav=replace(cfg.nav, exploration=replace(cfg.nav.exploration,
                                                                 latent_inhibit_radius=float(sys.argv[5]))))
 pool = SimulatorPool(cfg)
-from pathlib import Path
-from rnr_viz.navigation.parts import load_localizer_or_none
 loc_scorer = load_localizer_or_none(Path("rnr_viz/weights/localizer_loc.pt"))  # compared, never used by the agent
 with open(out, "w") as f:
     for i in ids:
@@ -42,7 +44,8 @@ with open(out, "w") as f:
         lat_best_d, chosen_lat, near = [], [], 0
         for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
             v = agent.view
-            row = {"ep": i, "t": rec.step, "visited": [[float(x) for x in v_] for v_ in agent.visited], "a": int(rec.action), "mode": v.mode, "lm": v.last_mile,
+            row = {"ep": i, "t": rec.step, "visited": [[float(x) for x in p] for p in agent.visited],
+                   "a": int(rec.action), "mode": v.mode, "lm": v.last_mile,
                    "d": rec.measures["distance_to_goal"], "xz": [float(agent.pose.x), float(agent.pose.z)],
                    "target": None if v.target_xz is None else [float(x) for x in v.target_xz]}
             near += rec.measures["distance_to_goal"] < 2.0
@@ -59,13 +62,8 @@ with open(out, "w") as f:
                 row.update({"n_nodes": len(nodes), "best": k, "best_d_goal": float(dn[k]),
                             "best_scores": {n: float(a[k]) for n, a in sc.items()}})
                 if v.heatmap is not None:  # the latent score's heatmap: its smoothed peak, mass near it, error
-                    from scipy import ndimage
-                    from rnr_viz.geometry.grid import cell_to_map_xz
-                    h = np.nan_to_num(np.asarray(v.heatmap, np.float64), nan=0.0, neginf=0.0, posinf=0.0)
                     cs = agent.model.cfg.map.cell_size
-                    hs = ndimage.gaussian_filter(h, agent.cfg.exploration.latent_sigma / cs, mode="constant")
-                    pk = np.unravel_index(int(np.argmax(hs)), hs.shape)
-                    pxz = cell_to_map_xz(np.array(pk, np.float64), h.shape[0], cs)
+                    pxz, h = agent._heat_peak(v.heatmap)  # the agent's own peak rule (latent look, end game)
                     cxz = cell_to_map_xz(np.indices(h.shape).transpose(1, 2, 0).astype(np.float64), h.shape[0], cs)
                     dd = np.linalg.norm(cxz - pxz, axis=-1)
                     p_ = h[h > 0]
@@ -73,14 +71,10 @@ with open(out, "w") as f:
                                 "peak_mass05": float(h[dd <= 0.5].sum()), "heat_max": float(h.max()),
                                 "heat_entropy": float(-(p_ * np.log(p_)).sum()), "heat_support": int((h > 0).sum()),
                                 "agent_d_goal": float(rec.measures["distance_to_goal"])})
-                    from rnr_viz.geometry.grid import map_xz_to_cell
-                    from rnr_viz.training.loc_data import nearest_observed_cell
                     g_rc = map_xz_to_cell(goal_xz, h.shape[0], cs).astype(np.float64)
                     n_rc = nearest_observed_cell(agent.map_state.counts, g_rc)  # the nav variant's training target
                     n_xz = cell_to_map_xz(np.asarray(n_rc, np.float64), h.shape[0], cs)
-                    hl = ndimage.gaussian_filter(loc_scorer(agent.map_state, agent.query).astype(np.float64),
-                                                 agent.cfg.exploration.latent_sigma / cs, mode="constant")
-                    pl = cell_to_map_xz(np.array(np.unravel_index(int(np.argmax(hl)), hl.shape), np.float64), h.shape[0], cs)
+                    pl, _ = agent._heat_peak(loc_scorer(agent.map_state, agent.query))
                     row["loc_peak_d_goal"] = float(np.linalg.norm(pl - goal_xz))
                     row.update({"nav_target_d_goal": float(np.linalg.norm(n_xz - goal_xz)),
                                 "peak_d_nav_target": float(np.linalg.norm(pxz - n_xz))})

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import ndimage
 
 from rnr_viz.eval import EvalConfig, SimulatorPool, prepare_episode
-from rnr_viz.geometry.grid import cell_to_map_xz, map_xz_to_cell
+from rnr_viz.geometry.grid import map_xz_to_cell
 from rnr_viz.navigation.parts import build_query, load_localizer_or_none
 from rnr_viz.tasks.episodes import load_episodes
 from rnr_viz.tasks.measures import default_measures
@@ -35,7 +34,6 @@ with open(out, "w") as f:
         for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
             if rec.step >= T:
                 break
-        cs = agent.model.cfg.map.cell_size
         cnt = agent.map_state.counts.numpy()
         row = {"ep": i, "step": rec.step, "observed_cells": int((cnt > 0).sum())}
         for name, pose in (("current", sim.pose), ("goal", ep.goal)):
@@ -45,8 +43,7 @@ with open(out, "w") as f:
             g = map_xz_to_cell(rel.xz)
             row[f"{name}_cell_observed"] = bool(0 <= g[0] < cnt.shape[0] and 0 <= g[1] < cnt.shape[1] and cnt[g[0], g[1]] > 0)
             for v, fn in scorers.items():
-                h = ndimage.gaussian_filter(np.asarray(fn(agent.map_state, q), np.float64), 0.5 / cs, mode="constant")
-                pk = cell_to_map_xz(np.array(np.unravel_index(int(np.argmax(h)), h.shape), np.float64), h.shape[0], cs)
+                pk, _ = agent._heat_peak(fn(agent.map_state, q))  # smoothed by the latent score's sigma (0.5 m)
                 row[f"{name}_{v}_err"] = float(np.linalg.norm(pk - rel.xz))
         f.write(json.dumps(row) + "\n")
         f.flush()
