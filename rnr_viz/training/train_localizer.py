@@ -23,6 +23,8 @@ from rnr_viz.model.localizer import (Localizer, LocalizerConfig, decode, load_lo
                                      save_localizer)
 from rnr_viz.model.rnr_map import RNRMap, default_weights_path, load_checkpoint
 from rnr_viz.training.common import plot_curves, read_jsonl, seed_everything
+from rnr_viz.training.episode_maps import FILE_NAME as EP_FILE
+from rnr_viz.training.episode_maps import EpisodeMapSampler, EpisodeSampleConfig, MixedSampler, load_episode_maps
 from rnr_viz.training.loc_data import LocBatch, LocDataConfig, LocSampler, concat_batches, yaw_error
 
 
@@ -69,6 +71,14 @@ class LocalizerTrainConfig:
     """Use only the first N scenes of each split (0 = all)."""
     model: LocalizerConfig = field(default_factory=LocalizerConfig)
     """Architecture."""
+    episode_maps: str = ""
+    """Also train on whole-episode maps: the root whose ``<split>/apt_<seed>/episode_maps.npz`` were written by
+    ``python -m rnr_viz.training.episode_maps`` ('' = off). Validation then also reports ``val_ep_*`` on the val
+    split's episode maps."""
+    episode_prob: float = 0.7
+    """With ``episode_maps``: the share of maps drawn from them (the rest: the 10-20-frame maps of ``variant``)."""
+    future_prob: float = 0.6
+    """With ``episode_maps``: probability of a query the episode has not reached yet (``EpisodeSampleConfig``)."""
     init_from: str = ""
     """Start from these F_loc weights (``localizer_*.pt``; same layers required, ``support_dilation`` may differ):
     a longer second run continues a shipped model with a fresh optimiser (a resumed ``out_dir`` takes precedence)."""
@@ -80,6 +90,20 @@ def load_frozen_autoencoder(path: str) -> RNRMap:
     for p in model.parameters():
         p.requires_grad_(False)
     return model.eval()
+
+
+def make_episode_samplers(cfg: LocalizerTrainConfig, model: RNRMap) -> tuple[EpisodeMapSampler, EpisodeMapSampler]:
+    """(train, val) samplers over the precomputed whole-episode maps under ``cfg.episode_maps``."""
+    from rnr_viz.scene.splits import split_seeds
+
+    ecfg = EpisodeSampleConfig(queries_per_map=cfg.queries_per_map, future_prob=cfg.future_prob, sigma=cfg.sigma,
+                               support_dilation=cfg.model.support_dilation)
+    out = []
+    for split in ("train", "val"):
+        seeds = split_seeds(split)[: cfg.scene_limit or None]
+        out.append(EpisodeMapSampler([load_episode_maps(Path(cfg.episode_maps) / split / f"apt_{s}" / EP_FILE)
+                                      for s in seeds], model, ecfg))
+    return out[0], out[1]
 
 
 def make_samplers(cfg: LocalizerTrainConfig, model: RNRMap) -> tuple[LocSampler, LocSampler]:
@@ -153,8 +177,11 @@ def load_state(path: Path, loc: Localizer, opt: torch.optim.Optimizer, rng: np.r
     return int(p["step"])
 
 
-def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | None = None) -> dict[str, float]:
-    """Run (or resume) training; returns the last validation metrics (or training metrics when never validated)."""
+def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | None = None,
+          episode_samplers: tuple[EpisodeMapSampler, EpisodeMapSampler] | None = None) -> dict[str, float]:
+    """Run (or resume) training; returns the last validation metrics (or training metrics when never validated).
+
+    ``samplers`` / ``episode_samplers``: given instead of the ones the config names (tests)."""
     torch.set_num_threads(cfg.threads)
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -167,6 +194,11 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
     cell = train_s.model.cfg.map.cell_size
     val_rng = np.random.default_rng(cfg.seed + 1_000_003)
     val = [concat_batches([val_s.draw(val_rng)]) for _ in range(cfg.val_maps)] if cfg.val_every else []
+    val_ep: list[LocBatch] = []
+    if cfg.episode_maps or episode_samplers is not None:
+        ep_train, ep_val = episode_samplers or make_episode_samplers(cfg, train_s.model)
+        train_s = MixedSampler(ep_train, train_s, cfg.episode_prob)
+        val_ep = [ep_val.draw(val_rng) for _ in range(cfg.val_maps)] if cfg.val_every else []
     ckpt = out / "ckpt_latest.pt"
     step = load_state(ckpt, loc, opt, rng, cfg) if cfg.resume and ckpt.is_file() else 0
     log_path = out / "log.jsonl"
@@ -192,6 +224,8 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
                 log.write(json.dumps({"step": step, **parts, "steps_per_s": rate, "time": time.time()}) + "\n")
             if cfg.val_every and (step % cfg.val_every == 0 or step == cfg.steps):
                 metrics = validate(loc, val, cell)
+                if val_ep:
+                    metrics |= {k.replace("val_", "val_ep_"): v for k, v in validate(loc, val_ep, cell).items()}
                 log.write(json.dumps({"step": step, **metrics}) + "\n")
                 bar.write(f"step {step}: " + ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
             if step % cfg.ckpt_every == 0 or step == cfg.steps:
@@ -199,7 +233,7 @@ def train(cfg: LocalizerTrainConfig, samplers: tuple[LocSampler, LocSampler] | N
                 save_state(ckpt, loc, opt, step, rng, cfg)
                 save_localizer(loc, out / "localizer.pt", {"step": step, "train_config": asdict(cfg),
                                                           "encoder_fingerprint": enc_fp, **metrics})
-                plot_curves(read_jsonl(log_path), ["loss", "kl", "heading_ce", "val_r050", "val_heading_head"],
+                plot_curves(read_jsonl(log_path), ["loss", "kl", "heading_ce", "val_r050", "val_heading_head", "val_ep_r100"],
                             out / "loss_curve.png")
     return metrics
 
