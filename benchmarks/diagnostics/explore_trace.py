@@ -2,8 +2,10 @@
 scores and the latent score's best node, with privileged distances to the goal (start frame, noise off).
 
     python benchmarks/diagnostics/explore_trace.py ID1,ID2 OUT.jsonl [EPISODES_FILE] [rnr|frontier|rnr_no_latent] [R]
+        [NAV_LOCALIZER.pt]
 
-R: ``exploration.latent_inhibit_radius`` (default: the config's).
+R: ``exploration.latent_inhibit_radius`` (default: the config's; '-' = the default). NAV_LOCALIZER: the nav F_loc
+weights (default: the shipped ones).
 
 Summary per episode printed: steps, success, the fraction of steps within 2 m of the goal, the distance of the
 latent score's best node to the goal at each re-scoring (median), and the chosen node's latent share.
@@ -30,9 +32,11 @@ out = sys.argv[2]
 eps = {e.episode_id: e for e in load_episodes(sys.argv[3] if len(sys.argv) > 3 else "episodes/test200.json.gz")}
 agent_name = sys.argv[4] if len(sys.argv) > 4 else "rnr"
 cfg = EvalConfig(agent=agent_name)
-if len(sys.argv) > 5:
+if len(sys.argv) > 5 and sys.argv[5] != "-":
     cfg = replace(cfg, nav=replace(cfg.nav, exploration=replace(cfg.nav.exploration,
                                                                 latent_inhibit_radius=float(sys.argv[5]))))
+if len(sys.argv) > 6:
+    cfg = replace(cfg, localizer_weights=Path(sys.argv[6]))
 pool = SimulatorPool(cfg)
 loc_scorer = load_localizer_or_none(Path("rnr_viz/weights/localizer_loc.pt"))  # compared, never used by the agent
 with open(out, "w") as f:
