@@ -2,13 +2,17 @@
 episode has not reached yet ('future') and for frames it has seen ('seen').
 
     python benchmarks/diagnostics/episode_map_val.py OUT.json WEIGHTS.pt [WEIGHTS.pt ...]
+    SPLIT=test FAR=1 python benchmarks/diagnostics/episode_map_val.py ...
 
-Maps: the precomputed snapshots under cache/trajectories_long/val (python -m rnr_viz.training.episode_maps --split
-val); 96 snapshots per kind, 6 queries each, one fixed seed, so every weights file sees the same pairs. Target: the
+Maps: the precomputed snapshots under cache/trajectories_long/<SPLIT> (default val; python -m
+rnr_viz.training.episode_maps --split SPLIT); 96 snapshots per kind, 6 queries each, one fixed seed, so every weights
+file sees the same pairs. FAR=1 adds kinds 'future>=2.5m' / 'future>=4m' (unreached goals at least that far from
+every pose of the prefix, like an episode goal the agent has not come near). Target: the
 observed cell nearest to the query's true position (the nav rule). Also prints the error against the true position
 and a 'nearest observed cell' oracle-free reference: the error of always answering the snapshot's mean observed cell.
 """
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -23,11 +27,16 @@ from rnr_viz.training.train_localizer import load_frozen_autoencoder
 torch.set_num_threads(2)
 out, weights = sys.argv[1], sys.argv[2:]
 model = load_frozen_autoencoder("")
-root = Path("cache/trajectories_long/val")
-scenes = [load_episode_maps(root / f"apt_{s}" / FILE_NAME) for s in split_seeds("val")]
+split = os.environ.get("SPLIT", "val")
+root = Path("cache/trajectories_long") / split
+scenes = [load_episode_maps(root / f"apt_{s}" / FILE_NAME) for s in split_seeds(split)]
 batches = {}
-for kind, fp in (("future", 1.0), ("seen", 0.0)):
-    s = EpisodeMapSampler(scenes, model, EpisodeSampleConfig(queries_per_map=6, future_prob=fp))
+kinds = [("future", 1.0, 1.0, False), ("seen", 0.0, 1.0, False)]  # as before only_future existed (same pairs)
+if os.environ.get("FAR"):
+    kinds += [("future>=2.5m", 1.0, 2.5, True), ("future>=4m", 1.0, 4.0, True)]
+for kind, fp, dmin, only in kinds:
+    s = EpisodeMapSampler(scenes, model, EpisodeSampleConfig(queries_per_map=6, future_prob=fp, min_unseen_dist=dmin,
+                                                            only_future=only))
     rng = np.random.default_rng(7)
     batches[kind] = [s.draw(rng) for _ in range(96)]
 cell = model.cfg.map.cell_size

@@ -159,6 +159,8 @@ class EpisodeSampleConfig:
     """Probability of a query recorded after the snapshot, ``min_unseen_dist`` m or more from the prefix's poses."""
     min_unseen_dist: float = 1.0
     """Metres from the nearest pose of the prefix for a 'future' query."""
+    only_future: bool = False
+    """Every query a 'future' one: snapshots without such a frame are redrawn (diagnostics; ``future_prob`` unused)."""
     sigma: float = 1.0
     """E_gt standard deviation, cells."""
     support_dilation: int = 0
@@ -184,14 +186,19 @@ class EpisodeMapSampler:
     def draw(self, rng: np.random.Generator) -> LocBatch:
         """One snapshot and its ``queries_per_map`` queries."""
         cfg, m = self.cfg, self.model.cfg.map
-        ep = self.eps[int(rng.integers(len(self.eps)))]
-        s = int(rng.integers(len(ep.frames)))
-        k = int(ep.frames[s])
-        prefix_xz = ep.pose[:k, :2]
-        q_xz = ep.pose[ep.q_frame, :2]
-        dist = np.sqrt(((q_xz[:, None] - prefix_xz[None]) ** 2).sum(-1)).min(1)
-        future = np.nonzero((ep.q_frame >= k) & (dist >= cfg.min_unseen_dist))[0]
-        pick = [int(rng.choice(future)) if len(future) and rng.random() < cfg.future_prob
+        for _ in range(1000):
+            ep = self.eps[int(rng.integers(len(self.eps)))]
+            s = int(rng.integers(len(ep.frames)))
+            k = int(ep.frames[s])
+            q_xz = ep.pose[ep.q_frame, :2]
+            dist = np.sqrt(((q_xz[:, None] - ep.pose[None, :k, :2]) ** 2).sum(-1)).min(1)
+            future = np.nonzero((ep.q_frame >= k) & (dist >= cfg.min_unseen_dist))[0]
+            if len(future) or not cfg.only_future:
+                break
+        else:
+            raise ValueError(f"no snapshot has a query {cfg.min_unseen_dist} m from its prefix (only_future)")
+        p_future = 1.0 if cfg.only_future else cfg.future_prob
+        pick = [int(rng.choice(future)) if len(future) and rng.random() < p_future
                 else int(rng.integers(len(ep.q_frame))) for _ in range(cfg.queries_per_map)]
         cnt = torch.from_numpy(ep.cnt[s].astype(np.float32))[None]
         true_xz = q_xz[pick].astype(np.float64)

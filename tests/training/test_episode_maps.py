@@ -83,6 +83,16 @@ def test_sampler_targets_and_future_queries(tmp_path, tiny_model, make_trajector
             if any(future):
                 assert bool((d >= 0.3 - 1e-5).all())
         assert float(b.yaw.abs().max()) <= math.pi + 1e-6
+    strict = EpisodeMapSampler([eps], tiny_model, EpisodeSampleConfig(queries_per_map=4, only_future=True,
+                                                                      min_unseen_dist=0.3))
+    for _ in range(4):  # every query is a later frame away from the prefix, whatever future_prob says
+        b = strict.draw(rng)
+        ep, k = next((e, int(f)) for e in eps for f, c in zip(e.frames, e.cnt)
+                     if np.array_equal(c, b.map_cnt[0].numpy()))
+        d = np.sqrt(((b.true_xz.numpy()[:, None] - ep.pose[None, :k, :2]) ** 2).sum(-1)).min(1)
+        assert bool((d >= 0.3 - 1e-5).all())
+    with pytest.raises(ValueError, match="only_future"):
+        EpisodeMapSampler([eps], tiny_model, EpisodeSampleConfig(only_future=True, min_unseen_dist=99.0)).draw(rng)
     loc = Localizer(LocalizerConfig(widths=(8, 8, 8), feat_dim=8, query_cells=9, support_dilation=0))
     b = s.sample(2, rng)
     loss, _ = localization_loss(loc(b.map_lat, b.map_cnt, b.q_lat, b.q_cnt, b.map_idx), b.e_gt, b.yaw)
