@@ -20,7 +20,7 @@ from rnr_viz.viewer.mesh_view import ceiling_mask, scene_to_glbs
 from rnr_viz.viewer.query_image import encode_png
 from rnr_viz.viewer.scenes import SceneFileError
 
-from conftest import FREE_START, click
+from viewertools import FREE_START, click
 
 REPO = Path(__file__).resolve().parents[2]
 

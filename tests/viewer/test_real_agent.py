@@ -13,7 +13,7 @@ from rnr_viz.viewer.app import DEFAULT_SCENE, AppConfig, build_app
 from rnr_viz.viewer.controller import RnrVizApp
 from rnr_viz.viewer.panel_images import OCC_FREE, OCC_OCCUPIED
 
-from conftest import click, record_notifications
+from viewertools import click, record_notifications
 
 STEPS = 42
 """The agent spins for 36 steps (a look-around), then builds its graph and plans: 42 steps show everything."""
