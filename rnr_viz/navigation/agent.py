@@ -101,8 +101,10 @@ class NavAgentConfig:
     """When the goal estimate has no path from the agent (the noisy map closes it in), plan to the reachable cell
     nearest it instead (if that is >= 0.1 m nearer than the agent), and verify a STOP there when it is within
     ``stop_radius_blocked``; off: turn on the spot until the estimate is dropped. Traced with noise on (apt_3002_9,
-    reseeded tracker): 11 turns on the spot 1.2 m from an accurate estimate, then "candidate lost". Not yet measured
-    on the test episodes: off by default."""
+    reseeded tracker): 11 turns on the spot 1.2 m from an accurate estimate, then "candidate lost". Measured with noise
+    on, the 80 curved test200 episodes of ``curved_test200_noise80_ids.txt``: it acts in 2 of them, the traced
+    episode (a failure turned into a success: in-sample) and one success 1 step shorter; 78 runs identical; SR 77.5
+    against 76.2 % (1 / 0). No held-out evidence either way: off by default (nav_comparison.md)."""
     verify_stop: bool = True
     """Our addition: STOP only on a match made at this very step that puts the goal within ``verify_distance``; when
     there is none, turn to the estimated goal heading and look; still none: the estimate is rejected (a wrong PnP
