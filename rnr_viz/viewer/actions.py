@@ -122,7 +122,8 @@ def select_scene(self: "RnrVizApp", key: str, client: viser.ClientHandle | None 
 
     import threading
 
-    threading.Thread(target=work, name="load-scene", daemon=True).start()
+    self._scene_thread = threading.Thread(target=work, name="load-scene", daemon=True)
+    self._scene_thread.start()
 
 
 # ---------------------------------------------------------------------------------------------------- loop

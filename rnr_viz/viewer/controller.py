@@ -56,6 +56,8 @@ class RnrVizApp:
         self.last_plot_t = 0.0
         self._map_render: tuple[int, np.ndarray, np.ndarray] | None = None
         self._stopped = threading.Event()
+        self._scene_thread: threading.Thread | None = None
+        """The scene load in progress (``actions.select_scene``); ``stop`` waits for it."""
         self._clients: dict[int, ClientViewWorker] = {}
         self._client_images: dict[int, viser.GuiImageHandle] = {}
         self._client_images_lock = threading.Lock()
@@ -254,6 +256,8 @@ class RnrVizApp:
     def stop(self) -> None:
         """Stop the workers and the server."""
         self._stopped.set()
+        if self._scene_thread is not None:  # a scene still loading would draw into the stopped server
+            self._scene_thread.join(timeout=30.0)
         self.render_worker.stop()
         for worker in list(self._clients.values()):
             worker.stop()
