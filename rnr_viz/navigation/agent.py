@@ -416,7 +416,7 @@ class RNRNavAgent:
         """Planned travel from the agent to ``xz`` (metres at unit speed: unseen cells count 1 / unseen_speed);
         inf when unreachable."""
         field_, _, offset = self._field_to(xz)
-        a_rc = self.occ.xz_to_cell(self.pose.xz) - offset
+        a_rc = self._agent_cell(offset, field_.shape)
         return float(field_[a_rc[0], a_rc[1]])
 
     def endgame_target(self, estimates_only: bool = False) -> np.ndarray | None:
@@ -695,7 +695,7 @@ class RNRNavAgent:
         state = self.view.occupancy[r0:r1, c0:c1]
         blocked = self.occ.blocked[r0:r1, c0:c1]
         s = c.occupancy.cell_size
-        a_rc = self.occ.xz_to_cell(self.pose.xz) - (r0, c0)
+        a_rc = self._agent_cell(np.array([r0, c0]), state.shape)
         dist = arrival_field(speed_map(state, s, c.planner, blocked), tuple(a_rc), s)
         tm["graph_fmm"] = (time.perf_counter() - t0) * 1e3
         if c.explorer == "frontier":
@@ -790,7 +790,7 @@ class RNRNavAgent:
         stale = pc is None or self.t - pc["t"] >= c.replan_every or not np.array_equal(pc["target"], self.target)
         if stale:
             pc = self._replan()
-        a_rc = self.occ.xz_to_cell(self.pose.xz) - pc["offset"]
+        a_rc = self._agent_cell(pc["offset"], pc["field"].shape)
         raw = descend(pc["field"], tuple(a_rc), escape_cells=int(round(c.planner.escape_radius / s)))
         if len(raw) == 0:
             if self.goal_est is not None and np.linalg.norm(self.goal_est - self.pose.xz) < c.stop_radius_blocked:
@@ -852,7 +852,7 @@ class RNRNavAgent:
         c = self.cfg
         field_, speed, offset = self._field_to(self.target)
         trav = speed > 0
-        a_rc = self.occ.xz_to_cell(self.pose.xz) - offset
+        a_rc = self._agent_cell(offset, speed.shape)
         substitute = None
         escape = int(round(c.planner.escape_radius / c.occupancy.cell_size))
         if (c.approach_unreachable_goal and self.goal_est is not None and np.array_equal(self.target, self.goal_est)
@@ -865,6 +865,16 @@ class RNRNavAgent:
         self.plan_cache = {"t": self.t, "target": self.target.copy(), "field": field_, "trav": trav,
                            "offset": offset, "substitute": substitute}
         return self.plan_cache
+
+    def _agent_cell(self, offset: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """The agent's (row, col) in a planning window of ``shape`` at ``offset``, clamped to the window. Only an
+        estimated pose off the occupancy grid (``OccupancyConfig.cells`` x ``cell_size``, centred on the start) is
+        ever clamped (the window covers the agent's cell otherwise): the agent then plans from the grid's edge. Before,
+        the fast marching raised, or a -1 index read the window's far side: test200 apt_3002_28 under noise, step
+        393, column -1 (the start 15.9 m from the apartment's far wall, the grid reaching 16 m; the estimate drifted
+        past the edge)."""
+        rc = self.occ.xz_to_cell(self.pose.xz) - np.asarray(offset)
+        return np.clip(rc, 0, np.asarray(shape) - 1)
 
     def _forward_free(self) -> bool:
         """Whether the forward step's swept disc (body radius) avoids occupied cells."""

@@ -659,3 +659,30 @@ def test_latent_inhibition_of_return_in_the_agent(setup, radius):
         assert np.all(lat1[near] == 0.0) and np.array_equal(lat1[~near], lat0[~near])
     else:
         np.testing.assert_array_equal(lat1, lat0)
+
+
+def test_a_pose_estimate_off_the_occupancy_grid_still_plans(setup):
+    """A drifting pose estimate can leave the occupancy grid (test200 apt_3002_28 under noise: ValueError from the
+    fast marching at step 393, the agent's column -1). The agent plans from the grid's edge instead: choosing a
+    target, following it and costing a trip all work, and the agent's cell is the clamped one (a -1 index would
+    have read the window's far side)."""
+    from rnr_viz.navigation.occupancy import OccupancyConfig
+
+    sim, ep, model = setup
+    cfg = NavAgentConfig(spin_steps=2, occupancy=replace(OccupancyConfig(), cells=64))  # 3.2 m grid around the start
+    agent = RNRNavAgent(model, cfg)
+    for _ in step_episode(sim, agent, ep, default_measures(max_steps=6), max_steps=6):
+        pass
+    for off_xz in ((0.0, -2.5), (2.2, 0.4), (-1.7, 1.9)):  # 0.9, 0.6, 0.1-0.3 m beyond the grid's edges
+        agent.pose = Pose2D(off_xz[0], off_xz[1], 0.3)
+        rc = agent.occ.xz_to_cell(agent.pose.xz)
+        assert ((rc < 0) | (rc >= 64)).any()
+        r0, r1, c0, c1 = agent._window([agent.pose.xz])
+        a_rc = agent._agent_cell(np.array([r0, c0]), (r1 - r0, c1 - c0))
+        assert np.array_equal(a_rc + (r0, c0), np.clip(rc, 0, 63))
+        agent.target, agent.plan_cache = None, None
+        tm: dict = {}
+        agent._choose_target(tm)
+        assert agent.target is not None and "explore" in tm
+        assert isinstance(agent._follow(tm), Action)
+        assert agent._travel_to(np.zeros(2)) >= 0.0
