@@ -1,6 +1,7 @@
-"""Per-step trace of the rnr agent's path follower on one test200 episode: action, mode, true distance, whether the
-forward step looked free, the blocked-step count and the heading error to the target (rows without ``free``: the
-follower found no path and turned on the spot).
+"""Per-step trace of the rnr agent's path follower on one test200 episode: action, mode, true distance, the last-mile
+status, the pose estimate's error, the goal estimate's true error and estimated distance, whether the forward step
+looked free, the blocked-step count and the heading error to the target (rows without ``free``: the follower found
+no path and turned on the spot).
 
     python benchmarks/diagnostics/follow_trace.py EPISODE_ID OUT.jsonl [MAX_STEPS (500)] [noise] [approach]
 
@@ -47,10 +48,18 @@ def logged_follow(self, tm):
 
 
 agmod.RNRNavAgent._follow, agmod.RNRNavAgent._forward_free = logged_follow, logged_free
+goal_xz = ep.goal.relative_to(ep.start).xz  # the true goal in the agent's frame (the start pose)
+seen_pose = ep.start
 with open(out, "w") as f:
     for rec in step_episode(sim, agent, ep, default_measures(max_steps=500), 500):
         row = {"t": rec.step, "a": int(rec.action), "mode": agent.view.mode, "d": rec.measures["distance_to_goal"],
-               **log}
+               "lm": agent.view.last_mile, **log}
+        # agent.pose estimates the pose of the observation the action was chosen on (the previous record's)
+        row["pose_err"] = float(np.linalg.norm(agent.pose.xz - seen_pose.relative_to(ep.start).xz))
+        seen_pose = rec.obs.gt_pose
+        if agent.goal_est is not None:
+            row["goal_est_err"] = float(np.linalg.norm(agent.goal_est - goal_xz))
+            row["goal_est_dist"] = float(np.linalg.norm(agent.goal_est - agent.pose.xz))
         log.clear()
         f.write(json.dumps(row) + "\n")
         if rec.step >= tmax:
