@@ -3,9 +3,9 @@ status, the pose estimate's error, the goal estimate's true error and estimated 
 looked free, the blocked-step count and the heading error to the target (rows without ``free``: the follower found
 no path and turned on the spot).
 
-    python benchmarks/diagnostics/follow_trace.py EPISODE_ID OUT.jsonl [MAX_STEPS (500)] [noise] [approach]
+    python benchmarks/diagnostics/follow_trace.py EPISODE_ID OUT.jsonl [MAX_STEPS (500)] [noise] [approach] [hold]
 
-``noise``: actuation and odometry noise on (F_track on); ``approach``: ``NavAgentConfig.approach_unreachable_goal``.
+``noise``: actuation and odometry noise on (F_track on); ``approach``: ``NavAgentConfig.approach_unreachable_goal``; ``hold``: ``verify_hold_radius`` 0.8 m.
 """
 import json
 import sys
@@ -30,6 +30,8 @@ cfg = EvalConfig(agent="rnr", noise="noise" in flags)
 sim, agent = prepare_episode(ep, cfg, SimulatorPool(cfg))
 if "approach" in flags:
     agent.cfg = replace(agent.cfg, approach_unreachable_goal=True)
+if "hold" in flags:
+    agent.cfg = replace(agent.cfg, verify_hold_radius=0.8)
 log: dict = {}
 follow, forward_free = agmod.RNRNavAgent._follow, agmod.RNRNavAgent._forward_free
 

@@ -128,6 +128,13 @@ class NavAgentConfig:
     verify_scan: tuple[int, ...] = (0, 1, -1, 2, -2)
     """Headings looked along while verifying, in turns (10 deg) from the estimated goal heading, in this order; a
     failed match along each one moves to the next (a view one turn off often matches when the first does not)."""
+    verify_hold_radius: float = 0.0
+    """Our optional addition (0 = off; not measured yet): once the verification of a goal estimate has begun, it goes
+    on while the estimate stays within this radius, metres, instead of handing back to the path follower whenever the
+    estimated distance crosses ``stop_radius``. Traced with noise on (apt_3002_29, 2026-12-25): each turn in place
+    moves the pose estimate 1-2 cm, the distance to an estimate 0.28-0.33 m away crossed 0.3 m at every step, and the
+    agent turned right (verify) and left (follow) alternately for 33 steps, never reaching the goal heading it was
+    to look along, before the budget rejected the estimate."""
     reject_radius: float = 1.0
     """Estimates this close to a rejected one are ignored, metres."""
     lastmile_patience: int = 5
@@ -567,9 +574,15 @@ class RNRNavAgent:
                 if far and self.lm_failures >= c.lastmile_patience:
                     self.goal_est, self.lm_failures, self.target = None, 0, None
                     self.view.last_mile = "lost: back to exploration"
+        return self._at_goal_estimate()
+
+    def _at_goal_estimate(self) -> bool:
+        """Whether the agent stands at its goal estimate: within ``stop_radius``, or within ``verify_hold_radius``
+        while verifying it."""
         if self.goal_est is None:
             return False
-        return float(np.linalg.norm(self.goal_est - self.pose.xz)) < c.stop_radius
+        d = float(np.linalg.norm(self.goal_est - self.pose.xz))
+        return d < self.cfg.stop_radius or (self.verify_steps > 0 and d < self.cfg.verify_hold_radius)
 
     def _match(self, obs: Observation) -> LastMileResult:
         """The keypoint estimate, else (``direct_align``) the direct alignment's."""

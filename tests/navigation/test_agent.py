@@ -686,3 +686,26 @@ def test_a_pose_estimate_off_the_occupancy_grid_still_plans(setup):
         assert agent.target is not None and "explore" in tm
         assert isinstance(agent._follow(tm), Action)
         assert agent._travel_to(np.zeros(2)) >= 0.0
+
+
+@pytest.mark.parametrize("hold", [0.0, 0.8])
+def test_verification_holds_while_the_estimate_stays_near(setup, hold):
+    """``verify_hold_radius``: an estimate 0.32 m away (just beyond ``stop_radius``) counts as reached only once its
+    verification has begun and only with the hold on (traced under noise: verify and follow alternated as the
+    estimated distance crossed 0.3 m at every turn); 0.9 m away it never does."""
+    sim, ep, model = setup
+    agent = RNRNavAgent(model, NavAgentConfig(spin_steps=2, verify_hold_radius=hold))
+    for _ in step_episode(sim, agent, ep, default_measures(max_steps=3), max_steps=3):
+        pass
+    agent.pose = Pose2D(1.0, 2.0, 0.4)
+    agent.goal_est = agent.pose.xz + np.array([0.32, 0.0])
+    assert agent.cfg.stop_radius < 0.32 and not agent._at_goal_estimate()  # not verifying yet
+    agent.verify_steps = 1
+    assert agent._at_goal_estimate() == (hold > 0.32)
+    agent.goal_est = agent.pose.xz + np.array([0.0, 0.9])
+    assert not agent._at_goal_estimate()
+    agent.goal_est = agent.pose.xz + np.array([0.1, 0.1])
+    agent.verify_steps = 0
+    assert agent._at_goal_estimate()
+    agent.goal_est = None
+    assert not agent._at_goal_estimate()
