@@ -5,7 +5,8 @@ no path and turned on the spot).
 
     python benchmarks/diagnostics/follow_trace.py EPISODE_ID OUT.jsonl [MAX_STEPS (500)] [noise] [approach] [hold]
 
-``noise``: actuation and odometry noise on (F_track on); ``approach``: ``NavAgentConfig.approach_unreachable_goal``; ``hold``: ``verify_hold_radius`` 0.8 m.
+``noise``: actuation and odometry noise on (F_track on); ``approach``: ``NavAgentConfig.approach_unreachable_goal``;
+``hold``: ``NavAgentConfig.verify_hold_radius`` 0.8 m.
 """
 import json
 import sys
