@@ -129,12 +129,14 @@ class NavAgentConfig:
     """Headings looked along while verifying, in turns (10 deg) from the estimated goal heading, in this order; a
     failed match along each one moves to the next (a view one turn off often matches when the first does not)."""
     verify_hold_radius: float = 0.0
-    """Our optional addition (0 = off; not measured yet): once the verification of a goal estimate has begun, it goes
-    on while the estimate stays within this radius, metres, instead of handing back to the path follower whenever the
+    """Our optional addition (0 = off, the default): once the verification of a goal estimate has begun, it goes on
+    while the estimate stays within this radius, metres, instead of handing back to the path follower whenever the
     estimated distance crosses ``stop_radius``. Traced with noise on (apt_3002_29, 2026-12-25): each turn in place
     moves the pose estimate 1-2 cm, the distance to an estimate 0.28-0.33 m away crossed 0.3 m at every step, and the
     agent turned right (verify) and left (follow) alternately for 33 steps, never reaching the goal heading it was
-    to look along, before the budget rejected the estimate."""
+    to look along, before the budget rejected the estimate. Measured with 0.8 m on the 80 curved noise-on episodes
+    (nav_comparison.md, 2026-12-25): 72.5 % against 76.2 % off (0 gained, 3 lost, 10 of 80 episodes changed), so it
+    stays off."""
     reject_radius: float = 1.0
     """Estimates this close to a rejected one are ignored, metres."""
     lastmile_patience: int = 5
