@@ -8,7 +8,13 @@ distances to the goal at that step gives the outcome for every T: the episode en
 (success under both rules from the distances there; a veto happens while the agent turns in place, so the position
 and path length after that step's turn are the STOP's), else it ends as it did.
 
-python benchmarks/diagnostics/stop_gate_replay.py EPISODES.json.gz PER_SPLIT WORKERS OUT.jsonl [--noise]
+Persistence rules from the same run: each veto also records which goal estimate it belongs to (``estimate``: counts
+confirmations and rejections), so "STOP at the K-th veto with NCC >= T on one estimate" has an exact outcome too
+(K = 1 is the single threshold); the report prints every (K, T) of ``PERSIST``.
+
+python benchmarks/diagnostics/stop_gate_replay.py EPISODES.json.gz PER_SPLIT WORKERS OUT.jsonl [--noise] [--ids IDS.txt]
+
+``--ids``: the episodes listed in IDS.txt (one id a line, in that order) instead of the first PER_SPLIT per split.
 
 Resumable (episodes already in OUT are skipped); prints SR / SPL (NRNS and Habitat rules) per threshold, overall and
 per path type, and the episodes each threshold gains and loses.
@@ -24,6 +30,7 @@ import numpy as np
 from rnr_viz.conventions import MAX_EPISODE_STEPS, SUCCESS_DISTANCE
 
 THRESHOLDS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)
+PERSIST = (2, 3, 5)
 
 
 @functools.lru_cache(maxsize=None)
@@ -49,21 +56,27 @@ def run(args: tuple[str, str, bool]) -> dict:
     sim, agent = prepare_episode(ep, cfg, _pool(noise))
     vetoes: list[dict] = []
     pending: list[float] = []
-    original = agent._stop_or_verify
+    original, take = agent._stop_or_verify, agent._take_estimate
+    confirmed = [0]
+
+    def logged_take(est, yaw, res):
+        take(est, yaw, res)
+        confirmed[0] += agent.view.last_mile.startswith("ok (confirmed)")
 
     def logged(tm):
         c = agent.cfg
         if (c.verify_stop and agent.last_ok_step == agent.t and agent.last_ok_distance < c.verify_distance
                 and agent.match_ncc is not None and agent.match_ncc < c.stop_min_ncc):
-            pending.append(float(agent.match_ncc))
+            pending.append((float(agent.match_ncc), confirmed[0] + len(agent.rejected)))
         return original(tm)
 
-    agent._stop_or_verify = logged
+    agent._stop_or_verify, agent._take_estimate = logged, logged_take
     last = None
     for rec in step_episode(sim, agent, ep, default_measures(cfg.max_steps), cfg.max_steps):
         if pending:
             m = rec.measures
-            vetoes.append({"step": rec.step, "ncc": pending.pop(), "action": int(rec.action),
+            ncc, estimate = pending.pop()
+            vetoes.append({"step": rec.step, "ncc": ncc, "estimate": estimate, "action": int(rec.action),
                            "euclidean": m["euclidean_distance_to_goal"], "geodesic": m["distance_to_goal"],
                            "path_length": m["path_length"]})
             pending.clear()
@@ -75,10 +88,17 @@ def run(args: tuple[str, str, bool]) -> dict:
             "spl_habitat": m["spl_habitat"], "vetoes": vetoes}
 
 
-def outcome(row: dict, threshold: float, radius: float = SUCCESS_DISTANCE) -> tuple[float, float, float, float]:
-    """(success_nrns, success_habitat, spl_nrns, spl_habitat) with the gate at ``threshold``."""
+def outcome(row: dict, threshold: float, radius: float = SUCCESS_DISTANCE, k: int = 1
+            ) -> tuple[float, float, float, float]:
+    """(success_nrns, success_habitat, spl_nrns, spl_habitat) with the gate at ``threshold``, or, with ``k`` > 1, the
+    gate lifted at the ``k``-th veto with NCC >= ``threshold`` on one goal estimate."""
+    seen: dict[int, int] = {}
     for v in row["vetoes"]:
         if v["ncc"] >= threshold:
+            key = v.get("estimate", 0)
+            seen[key] = seen.get(key, 0) + 1
+            if seen[key] < k:
+                continue
             l, p = row["geodesic_distance"], v["path_length"]
             spl = l / max(l, p) if max(l, p) > 0 else 1.0
             s_n = float(v["euclidean"] <= radius and v["step"] < MAX_EPISODE_STEPS)  # the measures' NRNS rule
@@ -104,6 +124,16 @@ def report(rows: list[dict]) -> str:
                          f"SPL nrns {100 * o[:, 2].mean():5.1f}  gained {len(gained)} lost {len(lost)}"
                          + (f"  (+{','.join(gained)} -{','.join(lost)})" if group == "all" and (gained or lost)
                             and t < 9.0 else ""))
+    if any("estimate" in v for r in rows for v in r["vetoes"]):
+        lines.append("[all] persistence: STOP at the K-th veto with NCC >= T on one estimate")
+        for k in PERSIST:
+            for t in THRESHOLDS[:-1]:
+                o = np.array([outcome(r, t, k=k) for r in rows])
+                gained = sum(outcome(r, t, k=k)[0] > base[r["episode_id"]][0] for r in rows)
+                lost = sum(outcome(r, t, k=k)[0] < base[r["episode_id"]][0] for r in rows)
+                lines.append(f"  K = {k} T = {t:.2f}  SR nrns {100 * o[:, 0].mean():5.1f}  SR habitat "
+                             f"{100 * o[:, 1].mean():5.1f}  SPL nrns {100 * o[:, 2].mean():5.1f}  gained {gained} "
+                             f"lost {lost}")
     return "\n".join(lines)
 
 
@@ -112,8 +142,14 @@ def main() -> None:
     from rnr_viz.tasks.episodes import load_episodes
 
     episode_file, per_split, workers, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
-    noise = "--noise" in sys.argv[5:]
-    episodes = first_per_split(load_episodes(episode_file), per_split)
+    flags = sys.argv[5:]
+    noise = "--noise" in flags
+    if "--ids" in flags:
+        ids = Path(flags[flags.index("--ids") + 1]).read_text().split()
+        by_id = {e.episode_id: e for e in load_episodes(episode_file)}
+        episodes = [by_id[i] for i in ids]
+    else:
+        episodes = first_per_split(load_episodes(episode_file), per_split)
     done = {json.loads(ln)["episode_id"] for ln in out.read_text().splitlines()} if out.is_file() else set()
     todo = [(episode_file, e.episode_id, noise) for e in episodes if e.episode_id not in done]
     with ProcessPoolExecutor(workers) as ex, open(out, "a") as f:
