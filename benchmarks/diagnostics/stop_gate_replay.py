@@ -55,7 +55,7 @@ def run(args: tuple[str, str, bool]) -> dict:
     cfg = EvalConfig(agent="rnr", episodes=Path(episode_file), noise=noise)
     sim, agent = prepare_episode(ep, cfg, _pool(noise))
     vetoes: list[dict] = []
-    pending: list[float] = []
+    pending: list[tuple[float, int]] = []  # (NCC, goal estimate) of this step's vetoed match
     original, take = agent._stop_or_verify, agent._take_estimate
     confirmed = [0]
 
@@ -129,8 +129,8 @@ def report(rows: list[dict]) -> str:
         for k in PERSIST:
             for t in THRESHOLDS[:-1]:
                 o = np.array([outcome(r, t, k=k) for r in rows])
-                gained = sum(outcome(r, t, k=k)[0] > base[r["episode_id"]][0] for r in rows)
-                lost = sum(outcome(r, t, k=k)[0] < base[r["episode_id"]][0] for r in rows)
+                b = np.array([base[r["episode_id"]][0] for r in rows])
+                gained, lost = int((o[:, 0] > b).sum()), int((o[:, 0] < b).sum())
                 lines.append(f"  K = {k} T = {t:.2f}  SR nrns {100 * o[:, 0].mean():5.1f}  SR habitat "
                              f"{100 * o[:, 1].mean():5.1f}  SPL nrns {100 * o[:, 2].mean():5.1f}  gained {gained} "
                              f"lost {lost}")
