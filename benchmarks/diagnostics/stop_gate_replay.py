@@ -10,7 +10,8 @@ and path length after that step's turn are the STOP's), else it ends as it did.
 
 Persistence rules from the same run: each veto also records which goal estimate it belongs to (``estimate``: counts
 confirmations and rejections), so "STOP at the K-th veto with NCC >= T on one estimate" has an exact outcome too
-(K = 1 is the single threshold); the report prints every (K, T) of ``PERSIST``.
+(K = 1 is the single threshold); the report prints every (K, T) of ``PERSIST``. Each veto also logs the match's goal
+distance, the voter's support for the estimate and the nav F_loc peak's distance from it (``_context``).
 
 python benchmarks/diagnostics/stop_gate_replay.py EPISODES.json.gz PER_SPLIT WORKERS OUT.jsonl [--noise] [--ids IDS.txt]
 
@@ -41,6 +42,19 @@ def _pool(noise: bool):
     return SimulatorPool(EvalConfig(agent="rnr", noise=noise))
 
 
+def _context(agent) -> dict:
+    """What else the agent knows at a veto (for rules beyond NCC): the match's goal distance, the voter's support
+    for the estimate, and the F_loc heatmap peak's distance from the estimate and its mass (None: no peak; the agent
+    records one only with the latent look's F_loc loaded, ``latent_look``, off by default)."""
+    out = {"match_distance": float(agent.last_ok_distance), "support": None, "latent_gap": None, "latent_mass": None}
+    if agent.goal_est is not None:
+        out["support"] = int(agent.voter.support(agent.goal_est))
+        if agent.latent_peak is not None:
+            out["latent_gap"] = float(np.linalg.norm(agent.goal_est - agent.latent_peak[0]))
+            out["latent_mass"] = float(agent.latent_peak[2])
+    return out
+
+
 def run(args: tuple[str, str, bool]) -> dict:
     import torch
 
@@ -55,7 +69,7 @@ def run(args: tuple[str, str, bool]) -> dict:
     cfg = EvalConfig(agent="rnr", episodes=Path(episode_file), noise=noise)
     sim, agent = prepare_episode(ep, cfg, _pool(noise))
     vetoes: list[dict] = []
-    pending: list[tuple[float, int]] = []  # (NCC, goal estimate) of this step's vetoed match
+    pending: list[tuple[float, int, dict]] = []  # (NCC, goal estimate, _context) of this step's vetoed match
     original, take = agent._stop_or_verify, agent._take_estimate
     confirmed = [0]
 
@@ -67,7 +81,7 @@ def run(args: tuple[str, str, bool]) -> dict:
         c = agent.cfg
         if (c.verify_stop and agent.last_ok_step == agent.t and agent.last_ok_distance < c.verify_distance
                 and agent.match_ncc is not None and agent.match_ncc < c.stop_min_ncc):
-            pending.append((float(agent.match_ncc), confirmed[0] + len(agent.rejected)))
+            pending.append((float(agent.match_ncc), confirmed[0] + len(agent.rejected), _context(agent)))
         return original(tm)
 
     agent._stop_or_verify, agent._take_estimate = logged, logged_take
@@ -75,8 +89,8 @@ def run(args: tuple[str, str, bool]) -> dict:
     for rec in step_episode(sim, agent, ep, default_measures(cfg.max_steps), cfg.max_steps):
         if pending:
             m = rec.measures
-            ncc, estimate = pending.pop()
-            vetoes.append({"step": rec.step, "ncc": ncc, "estimate": estimate, "action": int(rec.action),
+            ncc, estimate, context = pending.pop()
+            vetoes.append({"step": rec.step, "ncc": ncc, "estimate": estimate, **context, "action": int(rec.action),
                            "euclidean": m["euclidean_distance_to_goal"], "geodesic": m["distance_to_goal"],
                            "path_length": m["path_length"]})
             pending.clear()

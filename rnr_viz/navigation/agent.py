@@ -117,6 +117,14 @@ class NavAgentConfig:
     agent then stands within ``stop_radius`` of the estimate, so a true one aligns near-identical views: on the val
     split's STOPs, correct ones 0.82-0.98, ones 1.9-6.6 m from the goal 0.53-0.81; NAVIGATION.md). A weaker match
     counts as a failed look (the verification scan moves on)."""
+    stop_persist_k: int = 0
+    """Our optional addition (0 = off): a persistence rule for ``stop_min_ncc``: the ``stop_persist_k``-th verifying
+    match on one goal estimate whose NCC is below ``stop_min_ncc`` but at least ``stop_persist_ncc`` verifies the STOP
+    (a true goal seen from 0.2-0.3 m off under actuation noise aligns at NCC 0.6-0.8 again and again; a wrong one
+    rarely keeps matching near it). The count restarts when an estimate is confirmed or rejected. Traced with noise
+    on (apt_3007_4): 11 such matches 0.21-0.28 m from the goal, NCC 0.60-0.795, all vetoed, the estimate rejected."""
+    stop_persist_ncc: float = 0.7
+    """Least NCC of a match that counts towards ``stop_persist_k``."""
     render_check: bool = False
     """Our optional addition (off: measured no better): before STOPping, render the RNR-Map at the estimated goal
     camera pose and compare its depth with the goal's (``render_check.GoalRenderCheck``, ``render``); a mismatch
@@ -268,6 +276,7 @@ class RNRNavAgent:
         self.goal_yaw: float | None = None
         self.last_ok_step, self.last_ok_distance = -1, float("inf")
         self.verify_steps, self.verify_scan = 0, 0
+        self.weak_verifies, self.weak_step = 0, -1  # weak verifying matches on this estimate, last one's step
         self.rejected: list[np.ndarray] = []
         self.estimate_log: list[np.ndarray] = []  # every accepted last-mile estimate of the episode (end game)
         self.endgame_dropped: list[np.ndarray] = []  # end-game targets found unreachable
@@ -634,15 +643,15 @@ class RNRNavAgent:
             return
         self.goal_est, self.goal_yaw, self.lm_failures, self.plan_cache = voted, yaw, 0, None
         self.last_ok_step, self.last_ok_distance, self.verify_steps, self.verify_scan = self.t, res.distance, 0, 0
+        self.weak_verifies = 0
         self.view.last_mile = f"ok (confirmed): {_how(res)}, {res.distance:.2f} m"
 
     def _stop_or_verify(self, tm: dict) -> Action:
         """STOP when a match made at this step confirms the goal is near; otherwise turn to the goal heading and look,
         and reject the estimate when that finds nothing (``verify_stop``)."""
         c = self.cfg
-        strong = self.match_ncc is None or self.match_ncc >= c.stop_min_ncc
-        if not c.verify_stop or (self.last_ok_step == self.t and self.last_ok_distance < c.verify_distance
-                                 and strong):
+        verifying = self.last_ok_step == self.t and self.last_ok_distance < c.verify_distance
+        if not c.verify_stop or (verifying and self._strong_enough()):
             if not self._render_check_passes(tm):
                 return Action.TURN_LEFT
             self.view.mode = "stop"
@@ -658,6 +667,21 @@ class RNRNavAgent:
             self.verify_scan += 1  # looked along this heading (this step's match failed): the next one
         self._reject_goal()
         return Action.TURN_LEFT
+
+    def _strong_enough(self) -> bool:
+        """Whether this step's verifying match may verify a STOP: keypoints, or direct alignment at ``stop_min_ncc``,
+        or the ``stop_persist_k``-th one at ``stop_persist_ncc`` on this estimate."""
+        c = self.cfg
+        if self.match_ncc is None or self.match_ncc >= c.stop_min_ncc:
+            return True
+        if c.stop_persist_k < 1 or self.match_ncc < c.stop_persist_ncc:
+            return False
+        if self.weak_step != self.t:  # one count per step, however often this step asks
+            self.weak_verifies, self.weak_step = self.weak_verifies + 1, self.t
+        if self.weak_verifies < c.stop_persist_k:
+            return False
+        self.view.last_mile += f" (verified by persistence: {self.weak_verifies} matches >= {c.stop_persist_ncc})"
+        return True
 
     def _render_check_passes(self, tm: dict) -> bool:
         """``render_check``: the map rendered at the estimated goal camera agrees with the goal view (else the
@@ -679,7 +703,7 @@ class RNRNavAgent:
         self.rejected.append(bad)
         self.voter.forget(bad, self.cfg.reject_radius)
         self.goal_est, self.goal_yaw, self.target, self.plan_cache = None, None, None, None
-        self.verify_steps, self.verify_scan, self.lm_failures = 0, 0, 0
+        self.verify_steps, self.verify_scan, self.lm_failures, self.weak_verifies = 0, 0, 0, 0
         self.view.mode = "explore"
         self.view.last_mile = why
 

@@ -84,6 +84,24 @@ def test_weak_direct_alignment_does_not_verify_a_stop(setup):
     assert not any("direct alignment" in t for t in stop_texts), stop_texts
 
 
+def test_persistent_weak_alignments_verify_a_stop(setup):
+    """``stop_persist_k``: with the NCC gate out of reach (above 1) the second weak verifying match on one estimate
+    verifies the STOP (persistence), the first does not; with ``stop_persist_ncc`` out of reach too, none does."""
+    sim, ep, model = setup
+    cfg = NavAgentConfig(spin_steps=12, render_check=False, stop_min_ncc=1.01, stop_persist_k=2, stop_persist_ncc=0.0,
+                         last_mile=LastMileConfig(min_matches=10**6))
+    agent = RNRNavAgent(model, cfg)
+    counts = []
+    for rec in step_episode(sim, agent, ep, default_measures(max_steps=120), max_steps=120):
+        counts.append(agent.weak_verifies)
+    assert rec.action == Action.STOP and rec.measures["success_habitat"] == 1.0
+    assert "verified by persistence: 2 matches" in agent.view.last_mile and "direct alignment" in agent.view.last_mile
+    assert counts[-1] == 2 and 1 in counts[:-1]  # a first weak match was vetoed on an earlier step
+    strict = RNRNavAgent(model, replace(cfg, stop_persist_ncc=1.01))
+    recs = list(step_episode(sim, strict, ep, default_measures(max_steps=len(counts) + 10), max_steps=len(counts) + 10))
+    assert all(r.action != Action.STOP for r in recs) and strict.weak_verifies == 0
+
+
 def test_render_check_rejects_an_estimate_the_map_does_not_render(setup):
     """With the random-init decoder the map rendered at the (correct) goal estimate cannot match the goal view, so
     the check rejects it before the STOP: the agent explores on instead of stopping."""
