@@ -11,7 +11,8 @@ and path length after that step's turn are the STOP's), else it ends as it did.
 Persistence rules from the same run: each veto also records which goal estimate it belongs to (``estimate``: counts
 confirmations and rejections), so "STOP at the K-th veto with NCC >= T on one estimate" has an exact outcome too
 (K = 1 is the single threshold); the report prints every (K, T) of ``PERSIST``. Each veto also logs the match's goal
-distance, the voter's support for the estimate and the nav F_loc peak's distance from it (``_context``).
+distance, the voter's support for the estimate and the F_loc peak's distance from it (``_context``; None unless
+``latent_look`` is on).
 
 python benchmarks/diagnostics/stop_gate_replay.py EPISODES.json.gz PER_SPLIT WORKERS OUT.jsonl [--noise] [--ids IDS.txt]
 

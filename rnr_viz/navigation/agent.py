@@ -120,8 +120,8 @@ class NavAgentConfig:
     stop_persist_k: int = 0
     """Our optional addition (0 = off): a persistence rule for ``stop_min_ncc``: the ``stop_persist_k``-th verifying
     match on one goal estimate whose NCC is below ``stop_min_ncc`` but at least ``stop_persist_ncc`` verifies the STOP
-    (a true goal seen from 0.2-0.3 m off under actuation noise aligns at NCC 0.6-0.8 again and again; a wrong one
-    rarely keeps matching near it). The count restarts when an estimate is confirmed or rejected. Traced with noise
+    (the idea: a true goal seen from 0.2-0.3 m off under actuation noise aligns at NCC 0.6-0.8 again and again;
+    measured below, look-alike places do so too). The count restarts when an estimate is confirmed or rejected. Traced with noise
     on (apt_3007_4): 11 such matches 0.21-0.28 m from the goal, NCC 0.60-0.795, all vetoed, the estimate rejected.
     Measured with noise on (nav_comparison.md, 2026-12-25, exact replays): no (K, T) in 2-5 x 0.5-0.75 gained an
     episode on 60 val or 120 curved test episodes, each lost 0-3 (look-alike places 4.2 m off matched 7 times at NCC
@@ -673,7 +673,7 @@ class RNRNavAgent:
 
     def _strong_enough(self) -> bool:
         """Whether this step's verifying match may verify a STOP: keypoints, or direct alignment at ``stop_min_ncc``,
-        or the ``stop_persist_k``-th one at ``stop_persist_ncc`` on this estimate."""
+        or the ``stop_persist_k``-th one at ``stop_persist_ncc`` on this estimate (a weak one is counted here)."""
         c = self.cfg
         if self.match_ncc is None or self.match_ncc >= c.stop_min_ncc:
             return True
