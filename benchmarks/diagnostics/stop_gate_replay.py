@@ -11,8 +11,8 @@ and path length after that step's turn are the STOP's), else it ends as it did.
 Persistence rules from the same run: each veto also records which goal estimate it belongs to (``estimate``: counts
 confirmations and rejections), so "STOP at the K-th veto with NCC >= T on one estimate" has an exact outcome too
 (K = 1 is the single threshold); the report prints every (K, T) of ``PERSIST``. Each veto also logs the match's goal
-distance, the voter's support for the estimate and the F_loc peak's distance from it (``_context``; None unless
-``latent_look`` is on).
+distance and the voter's support for the estimate (``_context``; rows of 2026-12-25 also hold ``latent_gap`` /
+``latent_mass``, always None: the agent records an F_loc peak only with ``latent_look`` on).
 
 python benchmarks/diagnostics/stop_gate_replay.py EPISODES.json.gz PER_SPLIT WORKERS OUT.jsonl [--noise] [--ids IDS.txt]
 
@@ -44,16 +44,10 @@ def _pool(noise: bool):
 
 
 def _context(agent) -> dict:
-    """What else the agent knows at a veto (for rules beyond NCC): the match's goal distance, the voter's support
-    for the estimate, and the F_loc heatmap peak's distance from the estimate and its mass (None: no peak; the agent
-    records one only with the latent look's F_loc loaded, ``latent_look``, off by default)."""
-    out = {"match_distance": float(agent.last_ok_distance), "support": None, "latent_gap": None, "latent_mass": None}
-    if agent.goal_est is not None:
-        out["support"] = int(agent.voter.support(agent.goal_est))
-        if agent.latent_peak is not None:
-            out["latent_gap"] = float(np.linalg.norm(agent.goal_est - agent.latent_peak[0]))
-            out["latent_mass"] = float(agent.latent_peak[2])
-    return out
+    """What else the agent knows at a veto (for rules beyond NCC): the match's goal distance and the voter's support
+    for the estimate."""
+    support = None if agent.goal_est is None else int(agent.voter.support(agent.goal_est))
+    return {"match_distance": float(agent.last_ok_distance), "support": support}
 
 
 def run(args: tuple[str, str, bool]) -> dict:
@@ -162,6 +156,9 @@ def main() -> None:
     if "--ids" in flags:
         ids = Path(flags[flags.index("--ids") + 1]).read_text().split()
         by_id = {e.episode_id: e for e in load_episodes(episode_file)}
+        unknown = [i for i in ids if i not in by_id]
+        if unknown:
+            sys.exit(f"--ids: {len(unknown)} ids not in {episode_file}: {', '.join(unknown[:5])}")
         episodes = [by_id[i] for i in ids]
     else:
         episodes = first_per_split(load_episodes(episode_file), per_split)
