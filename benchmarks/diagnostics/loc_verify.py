@@ -27,7 +27,8 @@ def main() -> None:
     resolution = int(sys.argv[3]) if len(sys.argv) > 3 else 0
     model, loc, _ = load_models("", "", "loc")
     cases = make_cases(model, 1000, "cache/trajectories", 0, split)
-    full = VerifyConfig(peaks=5, yaw_offsets_deg=(-10.0, 0.0, 10.0), pixels=pixels, resolution=resolution)
+    full = VerifyConfig(peaks=5, yaw_offsets_deg=(-10.0, 0.0, 10.0), pixels=pixels, resolution=resolution,
+                        refine_stages=())  # the verification alone (its losses are what this compares)
     settings = {f"top-{k}, yaw {'+-10' if len(ys) == 3 else '0'}": (k, ys)
                 for k in (1, 2, 3, 5) for ys in ((1,), (0, 1, 2))}
     margins = (0.05, 0.1, 0.2)  # switch from the first peak only when another's loss is this much lower

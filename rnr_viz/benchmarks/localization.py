@@ -20,7 +20,7 @@ Recall at 0.25 / 0.5 / 1 m of the position, heading within 20 deg, ms per query.
 import argparse
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import cv2
@@ -164,6 +164,16 @@ def floc_rows(name: str, recs: list[dict]) -> list[dict]:
             recall_rows(f"{name}, heading best rotation)", err, np.array([r["yaw_err_corr"] for r in recs]), ms)]
 
 
+def parse_stages(text: str) -> tuple[tuple[float, float], ...]:
+    """``'0.2:6,0.1:4'`` -> ((0.2, 6.0), (0.1, 4.0)); ``''`` -> () (argparse type of ``--refine-stages``)."""
+    try:
+        stages = tuple((float(a), float(b)) for a, b in (item.split(":") for item in text.split(",") if item.strip()))
+        VerifyConfig(refine_stages=stages)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected 'STEP_M:YAW_DEG,...' with steps > 0, got {text!r} ({e})") from e
+    return stages
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(prog="python -m rnr_viz.bench localization")
     ap.add_argument("--queries", type=int, default=1000, help="queries in total (spread over 120 test trajectories)")
@@ -181,6 +191,13 @@ def main(argv: list[str] | None = None) -> dict:
                     help="render verification image size (0: sampled full-resolution pixels)")
     ap.add_argument("--verify-margin", type=float, default=VerifyConfig.margin,
                     help="another peak replaces the first only when its loss is this fraction lower")
+    ap.add_argument("--refine-stages", type=parse_stages, default=VerifyConfig.refine_stages,
+                    help="pose search after the verification, 'STEP_M:YAW_DEG,...' coarse to fine ('' = none); "
+                         "with any stages the table gets a second verification row, without the search")
+    ap.add_argument("--refine-all", action=argparse.BooleanOptionalAction, default=VerifyConfig.refine_all,
+                    help="search every peak's pose before choosing (else only the chosen one)")
+    ap.add_argument("--refine-queries", type=int, default=100000,
+                    help="queries also run with the pose search (the first N; it costs ~1-3 s each on one core)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
@@ -200,7 +217,8 @@ def main(argv: list[str] | None = None) -> dict:
         same_cell = float(np.mean([tuple(x["pred_rc"]) == tuple(y["pred_rc"]) for x, y in zip(recs, recs16)]))
     verified = None
     if a.verify_peaks > 0:
-        vcfg = VerifyConfig(peaks=a.verify_peaks, resolution=a.verify_res, margin=a.verify_margin, seed=a.seed)
+        vcfg = VerifyConfig(peaks=a.verify_peaks, resolution=a.verify_res, margin=a.verify_margin, seed=a.seed,
+                            refine_stages=(), refine_all=False)
         ver = [run_verified(loc, model, case, qi, vcfg) for case, qi in case_of]
         name = (f"F_loc ({a.variant}) + render verification ({vcfg.peaks} peaks x {len(vcfg.yaw_offsets_deg)} "
                 f"headings, {vcfg.resolution or vcfg.pixels} {'px image' if vcfg.resolution else 'pixels'})")
@@ -208,6 +226,23 @@ def main(argv: list[str] | None = None) -> dict:
                                 float(np.median([v["ms"] for v in ver]))))
         verified = {"config": asdict(vcfg), "other_peak_chosen": float(np.mean([v["peak"] > 0 for v in ver])),
                     "mean_ms": float(np.mean([v["ms"] for v in ver]))}
+        if a.refine_stages:
+            rcfg = replace(vcfg, refine_stages=a.refine_stages, refine_all=a.refine_all)
+            sub = case_of[: a.refine_queries]
+            ref = [run_verified(loc, model, case, qi, rcfg) for case, qi in sub]
+            rows.append(recall_rows(
+                f"{name} + pose search ({len(rcfg.refine_stages)} stages, "
+                f"{'every peak' if rcfg.refine_all else 'chosen peak'}; {len(sub)} queries)",
+                np.array([v["err"] for v in ref]), np.array([v["yaw_err"] for v in ref]),
+                float(np.median([v["ms"] for v in ref]))))
+            if len(sub) < len(case_of):  # the same queries without the search, for the side-by-side
+                rows.append(recall_rows(f"{name} (the same {len(sub)} queries)",
+                                        np.array([v["err"] for v in ver[: len(sub)]]),
+                                        np.array([v["yaw_err"] for v in ver[: len(sub)]]),
+                                        float(np.median([v["ms"] for v in ver[: len(sub)]]))))
+            verified["refined"] = {"config": asdict(rcfg), "queries": len(sub),
+                                   "other_peak_chosen": float(np.mean([v["peak"] > 0 for v in ref])),
+                                   "mean_ms": float(np.mean([v["ms"] for v in ref]))}
     if not a.no_baselines:
         rows += _baselines(model, cases, a.rc_queries, a.rc_res)
     fig = example_figure(pick_examples(recs, case_of), Path(a.figure_dir) / f"localization_{a.variant}.png",

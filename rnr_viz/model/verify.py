@@ -14,11 +14,21 @@ x (-10, 0, +10 deg), renders of 16 x 16 against the query area-averaged to 16 x 
 0.5 / 1 m 72.4 / 92.2 / 97.1 % against F_loc's 71.4 / 90.0 / 95.3 %; sampled full-resolution pixels instead made it
 worse (69.0 / 89.2 / 94.8 %: a candidate a few cm and degrees off does not match pixel for pixel).
 
+Pose search (``refine_stages``, on by default since 2026-12-25): a candidate is a heatmap position and a rotation
+channel's heading, so it lies up to a cell and 10 degrees off; a coarse-to-fine 3 x 3 x 3 grid search of (x, z, yaw)
+(steps 0.2 / 0.1 / 0.05 / 0.025 m and 6 / 4 / 2 / 1 deg) on the same coarse render loss moves it to the render's
+minimum, and with ``refine_all`` every peak is searched before the choice, so the peaks are compared at their best
+poses. Chosen on 211 val queries (``benchmarks/diagnostics/loc_refine.py``): recall at 0.25 / 0.5 / 1 m 87.7 / 96.7
+/ 98.1 % at 12 x 12 against 74.9 / 91.0 / 95.3 % for the verification alone and 75.4 / 91.9 / 96.7 % for F_loc, about
+2 s per query on one core (the chosen peak only: 86.7 / 95.7 / 96.2 %, 0.7 s). Test split, 1,080 queries: 81.1 / 94.8
+/ 97.6 % against F_loc's 65.4 / 86.9 / 94.4 % (LOCALIZER_CARD.md).
+
 Frames: candidate poses are map-frame (x_m, z_m, yaw) as in :mod:`rnr_viz.geometry.transforms`; heatmap cells are
 (row, col) with x = (col - W // 2) * cell_size, z = (row - H // 2) * cell_size, as :func:`decode`.
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +41,10 @@ from rnr_viz.model.decoder import camera_rays_map
 from rnr_viz.model.localizer import PEAK_RADIUS, LocalizationResult, subcell_peak
 from rnr_viz.model.rnr_map import MapState, RNRMap
 from rnr_viz.model.tracker import photometric_loss
+
+RENDER_CHUNK = 2048
+"""Rays rendered per call: 27 poses x 256 pixels in chunks of 2,048 took 242 ms against 300 ms in one call
+(1 thread)."""
 
 
 @dataclass(frozen=True)
@@ -45,10 +59,11 @@ class VerifyConfig:
     """Headings tried per peak, relative to its best rotation channel's."""
     pixels: int = 200
     """Query pixels rendered per candidate (valid depth only; with ``resolution`` 0)."""
-    resolution: int = 16
+    resolution: int = 12
     """> 0: render each candidate as a ``resolution`` x ``resolution`` image and compare it with the query
     area-averaged to that size (coarse, so a candidate a few cm or degrees off still matches); 0: ``pixels`` sampled
-    full-resolution pixels."""
+    full-resolution pixels. 16 until the pose search; with it, 12 is within 0-4 of 211 val queries of 16 at 0.58x
+    the time."""
     margin: float = 0.1
     """Another peak replaces F_loc's own (the first) only when its lowest loss is below ``(1 - margin)`` times the
     first peak's lowest: the heatmap's ranking stands unless the renders clearly disagree."""
@@ -56,11 +71,21 @@ class VerifyConfig:
     """Depth normaliser and validity limit, metres."""
     seed: int = 0
     """Seed of the pixel sample (fixed per call: the same query gives the same answer)."""
+    refine_stages: tuple[tuple[float, float], ...] = ((0.2, 6.0), (0.1, 4.0), (0.05, 2.0), (0.025, 1.0))
+    """Coarse-to-fine pose search after (or, with ``refine_all``, before) the choice: per stage ``(step_m,
+    yaw_step_deg)`` the 3 x 3 x 3 poses (x, z, yaw) +-step around the current best are rendered like the candidates
+    and the lowest-loss one kept (the current pose is among them, so the loss never rises). Empty: off."""
+    refine_all: bool = True
+    """Refine every peak's best heading, then choose among the refined poses (with ``margin``): a candidate a cell
+    and some degrees off its true pose renders worse than a wrong place seen exactly, so refined losses tell the
+    peaks apart better. ``peaks`` times the cost of refining the chosen one only."""
 
     def __post_init__(self) -> None:
         if self.peaks < 1 or self.pixels < 1 or not self.yaw_offsets_deg:
             raise ValueError(f"need peaks >= 1, pixels >= 1 and a yaw offset, got {self.peaks}, {self.pixels}, "
                              f"{self.yaw_offsets_deg}")
+        if any(len(st) != 2 or st[0] <= 0 or st[1] < 0 for st in self.refine_stages):
+            raise ValueError(f"refine_stages must be (step_m > 0, yaw_step_deg >= 0) pairs, got {self.refine_stages}")
 
 
 @dataclass
@@ -77,6 +102,8 @@ class VerifiedPose:
     """(x_m, z_m, yaw) per peak and heading offset."""
     losses: Float[np.ndarray, "P Y"]
     """Photometric loss of each candidate's render (lower = better)."""
+    unrefined: tuple[float, float, float] | None = None
+    """(x_m, z_m, yaw) of the chosen candidate before the pose search (None: no search, ``refine_stages`` empty)."""
 
 
 def heatmap_peaks(heat: Float[np.ndarray, "Hm Wm"], k: int, nms_cells: int) -> list[tuple[int, int]]:
@@ -110,20 +137,18 @@ def candidate_poses(result: LocalizationResult, cfg: VerifyConfig, cell_size: fl
     return np.asarray(cands, dtype=np.float64).reshape(-1, len(offsets), 3)
 
 
-@torch.no_grad()
-def verify_peaks(model: RNRMap, state: MapState, result: LocalizationResult, rgb: Float[torch.Tensor, "3 H W"],
-                 depth: Float[torch.Tensor, "H W"], cfg: VerifyConfig = VerifyConfig()) -> VerifiedPose:
-    """Choose among F_loc's peaks by rendering the query from each (rgb in [0, 1], z-depth metres)."""
-    cands = candidate_poses(result, cfg, model.cfg.map.cell_size)  # (P, Y, 3)
-    P, Y = cands.shape[:2]
-    if cfg.resolution > 0:  # coarse images: area-averaged query, every valid low-resolution pixel
+def coarse_target(rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, "H W"], cfg: VerifyConfig
+                  ) -> tuple[Intrinsics, torch.Tensor, Float[torch.Tensor, "N 3"], Float[torch.Tensor, "N"]]:
+    """(intrinsics of the compared image, its flat pixel indices, their rgb and depth): the query area-averaged to
+    ``resolution`` (a low-resolution pixel is valid where over half of its pixels have valid depth), or ``pixels``
+    sampled valid full-resolution pixels with ``resolution`` 0."""
+    if cfg.resolution > 0:
         rgb = torch.nn.functional.adaptive_avg_pool2d(rgb[None], cfg.resolution)[0]
         ok = ((depth > 0) & (depth < cfg.max_depth)).float()
         d_sum = torch.nn.functional.adaptive_avg_pool2d((depth * ok)[None, None], cfg.resolution)[0, 0]
         w = torch.nn.functional.adaptive_avg_pool2d(ok[None, None], cfg.resolution)[0, 0]
         depth = torch.where(w > 0.5, d_sum / w.clamp_min(1e-6), torch.zeros_like(d_sum))
     H, W = depth.shape
-    K = Intrinsics.from_hfov(H, W)
     valid = ((depth > 0) & (depth < cfg.max_depth)).reshape(-1).nonzero().squeeze(1)
     if valid.numel() == 0:
         raise ValueError("the query has no valid depth pixel to verify against")
@@ -132,19 +157,70 @@ def verify_peaks(model: RNRMap, state: MapState, result: LocalizationResult, rgb
     else:
         gen = torch.Generator().manual_seed(cfg.seed)
         pix = valid[torch.randperm(valid.numel(), generator=gen)[: cfg.pixels]]  # (N,)
-    gt_rgb = rgb.permute(1, 2, 0).reshape(-1, 3)[pix]  # (N, 3)
-    gt_depth = depth.reshape(-1)[pix]  # (N,)
+    return Intrinsics.from_hfov(H, W), pix, rgb.permute(1, 2, 0).reshape(-1, 3)[pix], depth.reshape(-1)[pix]
+
+
+@torch.no_grad()
+def render_losses(renderer, pm, poses: Float[np.ndarray, "M 3"], K: Intrinsics, pix: torch.Tensor,
+                  gt_rgb: Float[torch.Tensor, "N 3"], gt_depth: Float[torch.Tensor, "N"],
+                  max_depth: float) -> Float[np.ndarray, "M"]:
+    """:func:`photometric_loss` (L1 rgb + L1 depth / max_depth) of each pose's render of ``pix``, in one batch."""
+    rays = [camera_rays_map(pose2d_to_cam_torch(torch.tensor(p, dtype=torch.float32)), K, pix) for p in poses]
+    o, d = torch.cat([o for o, _ in rays]), torch.cat([d for _, d in rays])
+    outs = [renderer.render_prepared(pm, o[i:i + RENDER_CHUNK], d[i:i + RENDER_CHUNK])
+            for i in range(0, o.shape[0], RENDER_CHUNK)]
+    rgb, dep = torch.cat([r.rgb for r in outs]), torch.cat([r.depth for r in outs])
+    n, M = pix.numel(), len(poses)
+    return np.array([float(photometric_loss(rgb[i * n:(i + 1) * n], dep[i * n:(i + 1) * n], gt_rgb, gt_depth, 1.0,
+                                            max_depth)) for i in range(M)])
+
+
+def refine_pose(loss_fn: Callable[[Float[np.ndarray, "M 3"]], Float[np.ndarray, "M"]], pose: Float[np.ndarray, "3"],
+                stages: tuple[tuple[float, float], ...]) -> tuple[Float[np.ndarray, "3"], float]:
+    """Coarse-to-fine grid search of (x_m, z_m, yaw) from ``pose`` (see ``VerifyConfig.refine_stages``) on
+    ``loss_fn`` (losses of M poses at once); returns the lowest-loss pose and its loss (``inf`` without stages). Each
+    stage's grid is centred on the current pose, so the loss never rises."""
+    best = np.asarray(pose, dtype=np.float64).copy()
+    loss = float("inf")
+    for step, dyaw_deg in stages:
+        dy = math.radians(dyaw_deg)
+        offs = np.array([[dx, dz, a] for dx in (-step, 0.0, step) for dz in (-step, 0.0, step)
+                         for a in (-dy, 0.0, dy)])  # (27, 3)
+        cands = best[None] + offs
+        ls = np.asarray(loss_fn(cands), dtype=np.float64)
+        i = int(np.argmin(ls))
+        best, loss = cands[i].copy(), float(ls[i])
+    best[2] = math.remainder(best[2], 2.0 * math.pi)
+    return best, loss
+
+
+@torch.no_grad()
+def verify_peaks(model: RNRMap, state: MapState, result: LocalizationResult, rgb: Float[torch.Tensor, "3 H W"],
+                 depth: Float[torch.Tensor, "H W"], cfg: VerifyConfig = VerifyConfig()) -> VerifiedPose:
+    """Choose among F_loc's peaks by rendering the query from each (rgb in [0, 1], z-depth metres); with
+    ``refine_stages``, search the chosen pose (or every peak's, ``refine_all``) locally the same way."""
+    cands = candidate_poses(result, cfg, model.cfg.map.cell_size)  # (P, Y, 3)
+    P, Y = cands.shape[:2]
+    K, pix, gt_rgb, gt_depth = coarse_target(rgb, depth, cfg)
     renderer = model.renderer
     pm = renderer.prepare(state.latents, state.counts)
-    rays = [camera_rays_map(pose2d_to_cam_torch(torch.tensor(p, dtype=torch.float32)), K, pix)
-            for p in cands.reshape(-1, 3)]
-    out = renderer.render_prepared(pm, torch.cat([o for o, _ in rays]), torch.cat([d for _, d in rays]))
-    n = pix.numel()
-    losses = np.array([float(photometric_loss(out.rgb[i * n:(i + 1) * n], out.depth[i * n:(i + 1) * n], gt_rgb,
-                                              gt_depth, 1.0, cfg.max_depth))
-                       for i in range(P * Y)]).reshape(P, Y)
-    p, y = np.unravel_index(int(np.argmin(losses)), losses.shape)
-    if losses[p, y] > (1.0 - cfg.margin) * losses[0].min():  # not clearly better than the first peak: keep it
-        p, y = 0, int(np.argmin(losses[0]))
-    best = cands[p, y]
-    return VerifiedPose((float(best[0]), float(best[1])), float(best[2]), int(p), cands, losses)
+    losses = render_losses(renderer, pm, cands.reshape(-1, 3), K, pix, gt_rgb, gt_depth, cfg.max_depth).reshape(P, Y)
+    best_y = losses.argmin(1)  # (P,) each peak's best heading
+
+    def loss_fn(poses: np.ndarray) -> np.ndarray:
+        return render_losses(renderer, pm, poses, K, pix, gt_rgb, gt_depth, cfg.max_depth)
+
+    if cfg.refine_stages and cfg.refine_all:
+        refined = [refine_pose(loss_fn, cands[k, best_y[k]], cfg.refine_stages) for k in range(P)]
+        peak_loss = np.array([loss for _, loss in refined])
+    else:
+        peak_loss = losses.min(1)
+    p = int(np.argmin(peak_loss))
+    if peak_loss[p] > (1.0 - cfg.margin) * peak_loss[0]:  # not clearly better than the first peak: keep it
+        p = 0
+    start = cands[p, best_y[p]]
+    if not cfg.refine_stages:
+        return VerifiedPose((float(start[0]), float(start[1])), float(start[2]), p, cands, losses)
+    best = refined[p][0] if cfg.refine_all else refine_pose(loss_fn, start, cfg.refine_stages)[0]
+    return VerifiedPose((float(best[0]), float(best[1])), float(best[2]), p, cands, losses,
+                        (float(start[0]), float(start[1]), float(start[2])))

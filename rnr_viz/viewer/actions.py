@@ -333,9 +333,11 @@ def localize_query(self: "RnrVizApp", client: viser.ClientHandle | None) -> None
         return
     with st.lock:
         mapper, state = st.session.mapper, st.session.mapper.state
+    self.query.status.content = "Localizing: F_loc, then rendering the map from its peaks (a second or two)..."
     try:
         result = self.localizer.localize(state, q.rgb, q.depth, st.sim.intrinsics)
     except ValueError as e:
+        self.query.status.content = f"**Not localized:** {e}"
         self.notify(client, "Not localized", str(e), color="yellow")
         return
     with st.lock:
@@ -346,6 +348,9 @@ def localize_query(self: "RnrVizApp", client: viser.ClientHandle | None) -> None
                                  st.sim.intrinsics, q.rgb, color=scene_nodes.QUERY_COLOR, scale=0.35)
         checked = (f" (heatmap peak {result.peak + 1}, chosen by rendering the map from each peak)" if result.peak
                    else "")
+        if result.unrefined is not None:
+            moved = math.hypot(result.pose_map.x - result.unrefined.x, result.pose_map.z - result.unrefined.z)
+            checked += f"; pose search by rendering moved it {moved:.2f} m"
         self.query.status.content = (f"**Localized** in {1e3 * result.seconds:.0f} ms at x {pose_world.x:.2f}, "
                                      f"z {pose_world.z:.2f} m, yaw {math.degrees(pose_world.yaw):+.0f}°{checked}")
         st.query.result = result  # last: whoever sees the result also sees its panel (the UI tests poll on it)

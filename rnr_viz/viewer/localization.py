@@ -17,7 +17,7 @@ from jaxtyping import Float
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.rnr_map import MapState, RNRMap
-from rnr_viz.model.verify import verify_peaks
+from rnr_viz.model.verify import VerifyConfig, verify_peaks
 
 
 def default_localizer_path() -> Path:
@@ -25,6 +25,12 @@ def default_localizer_path() -> Path:
     from rnr_viz.model.localizer import default_localizer_path as lib_path
 
     return lib_path("loc")
+
+
+VIEWER_VERIFY = VerifyConfig(refine_all=False)
+"""The viewer's render verification: the library's defaults, but the pose search runs on the chosen peak only, for an
+interactive answer (val, LOCALIZER_CARD.md: 86.7 / 95.7 / 96.2 % at 0.25 / 0.5 / 1 m in 0.7 s per query on one core,
+against 87.7 / 96.7 / 98.1 % in 2.0 s when every peak is searched)."""
 
 
 @dataclass(frozen=True)
@@ -41,17 +47,21 @@ class LocalizationResult:
     seconds: float
     peak: int = 0
     """Rank of the heatmap peak the render verification chose (0 = F_loc's own argmax)."""
+    unrefined: Pose2D | None = None
+    """The chosen peak's pose before the render pose search (None: no search ran)."""
 
 
 class QueryLocalizer:
     """F_loc on the viewer's map for one RGB-D query: a thin wrapper of :func:`rnr_viz.model.localizer.localize`."""
 
-    def __init__(self, model: RNRMap, localizer: torch.nn.Module, verify: bool = True) -> None:
+    def __init__(self, model: RNRMap, localizer: torch.nn.Module, verify: bool = True,
+                 verify_cfg: VerifyConfig = VIEWER_VERIFY) -> None:
         self.model = model.eval()
         self.localizer = localizer.eval()
         self.verify = verify
-        """Render-verify the heatmap's 3 highest peaks (default settings of ``rnr_viz.model.verify``): on the test
-        split recall at 0.5 / 1 m 89.8 / 96.9 % against 86.9 / 94.4 % for the argmax, ~55 ms more per query."""
+        """Render-verify the heatmap's 3 highest peaks and search the chosen pose by rendering (``verify_cfg``,
+        :data:`VIEWER_VERIFY`; measured in LOCALIZER_CARD.md)."""
+        self.verify_cfg = verify_cfg
 
     def localize(self, state: MapState, rgb: np.ndarray, depth: np.ndarray, K: Intrinsics) -> LocalizationResult:
         """Localize an RGB (uint8 H W 3) + z-depth (metres) query on ``state`` (``K`` must be the query's camera).
@@ -68,11 +78,12 @@ class QueryLocalizer:
         depth_t = torch.from_numpy(np.array(depth, dtype=np.float32))
         res = localize(self.localizer, self.model, state.latents, state.counts, rgb_t, depth_t)
         heat = np.nan_to_num(res.heatmap, nan=0.0).astype(np.float32)
-        pose, peak = Pose2D(res.xz[0], res.xz[1], res.yaw), 0
+        pose, peak, unrefined = Pose2D(res.xz[0], res.xz[1], res.yaw), 0, None
         if self.verify:
-            v = verify_peaks(self.model, state, res, rgb_t, depth_t)
+            v = verify_peaks(self.model, state, res, rgb_t, depth_t, self.verify_cfg)
             pose, peak = Pose2D(v.xz[0], v.xz[1], v.yaw), v.peak
-        return LocalizationResult(heat, res.cell, pose, time.perf_counter() - t0, peak)
+            unrefined = Pose2D(*v.unrefined) if v.unrefined is not None else None
+        return LocalizationResult(heat, res.cell, pose, time.perf_counter() - t0, peak, unrefined)
 
 
 def load_query_localizer(model: RNRMap, path: Path | None = None) -> tuple[QueryLocalizer | None, str]:

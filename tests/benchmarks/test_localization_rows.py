@@ -15,3 +15,17 @@ def test_floc_rows_count_recall_and_heading_from_the_records():
     assert (head["r@0.25m"], head["r@0.5m"], head["r@1m"]) == (0.25, 0.5, 0.75) and head["queries"] == 4
     assert head["heading<20deg"] == 0.5 and best["heading<20deg"] == 0.75
     assert head["ms_per_query"] == best["ms_per_query"] == pytest.approx(13.0)  # the median
+
+
+def test_refine_stages_parse_from_the_command_line():
+    import argparse
+
+    import pytest
+
+    from rnr_viz.benchmarks.localization import parse_stages
+
+    assert parse_stages("0.2:6,0.1:4, 0.05:2") == ((0.2, 6.0), (0.1, 4.0), (0.05, 2.0))
+    assert parse_stages("") == ()
+    for bad in ("0.2", "0:1", "a:b", "0.1:-2"):
+        with pytest.raises(argparse.ArgumentTypeError, match="STEP_M:YAW_DEG"):
+            parse_stages(bad)

@@ -10,7 +10,8 @@ from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
 from rnr_viz.model.localizer import LocalizationResult
 from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
-from rnr_viz.model.verify import VerifyConfig, candidate_poses, heatmap_peaks, verify_peaks
+from rnr_viz.model.verify import (VerifyConfig, candidate_poses, coarse_target, heatmap_peaks, refine_pose,
+                                  render_losses, verify_peaks)
 from rnr_viz.scene.renderer import Renderer
 
 CELLS, R = 128, 18
@@ -51,8 +52,9 @@ def test_candidate_poses_take_each_peaks_cell_centre_and_best_rotation():
         VerifyConfig(peaks=0)
 
 
-def test_verification_prefers_the_peak_the_query_was_taken_at(box_room):
-    """Shipped weights, a map of the box room; F_loc's (planted) highest peak is 2.6 m off, the second is right."""
+@pytest.fixture(scope="module")
+def box_map(box_room):
+    """Shipped weights, a map of the box room from 3 places x 8 headings, and a query (rgb, depth, pose) at one of them."""
     model = load_checkpoint(default_weights_path()).eval()
     K = Intrinsics.from_hfov(128, 128)
     r = Renderer(box_room, K)
@@ -68,15 +70,70 @@ def test_verification_prefers_the_peak_the_query_was_taken_at(box_room):
                                         torch.tensor(p.as_array(), dtype=torch.float32))
     o = r.render(query.camera_matrix(box_room.floor_y))
     rgb = torch.from_numpy(o.rgb).permute(2, 0, 1).float() / 255.0
+    return model, state, rgb, torch.from_numpy(o.depth).float(), query
+
+
+def test_verification_prefers_the_peak_the_query_was_taken_at(box_map):
+    """F_loc's (planted) highest peak is 2.6 m off, the second is right."""
+    model, state, rgb, depth, _ = box_map
     res = two_peak_result((3.25, 1.0), (2.5, 3.5), yaw_bin=2)
-    v = verify_peaks(model, state, res, rgb, torch.from_numpy(o.depth).float(),
-                     VerifyConfig(peaks=3, resolution=0, margin=0.0))  # 200 sampled full-resolution pixels
-    assert v.peak == 1 and v.xz == pytest.approx((2.5, 3.5))
+    v = verify_peaks(model, state, res, rgb, depth, VerifyConfig(peaks=3, resolution=0, margin=0.0, refine_stages=()))  # 200 px
+    assert v.peak == 1 and v.xz == pytest.approx((2.5, 3.5)) and v.unrefined is None
     assert v.losses.shape == (2, 3) and v.losses[1].min() < v.losses[0].min()
-    coarse = verify_peaks(model, state, res, rgb, torch.from_numpy(o.depth).float())  # defaults: 16 x 16, margin
+    coarse = verify_peaks(model, state, res, rgb, depth)  # defaults: 16 x 16, margin
     assert coarse.peak == 1 and coarse.losses.shape == (2, 3)
     assert coarse.losses[1].min() < (1.0 - VerifyConfig().margin) * coarse.losses[0].min()
-    strict = verify_peaks(model, state, res, rgb, torch.from_numpy(o.depth).float(), VerifyConfig(margin=0.99))
+    strict = verify_peaks(model, state, res, rgb, depth, VerifyConfig(margin=0.99, refine_stages=()))
     assert strict.peak == 0 and strict.yaw == pytest.approx(float(strict.candidates[0, np.argmin(strict.losses[0]), 2]))
-    v1 = verify_peaks(model, state, res, rgb, torch.from_numpy(o.depth).float(), VerifyConfig(peaks=1))
+    v1 = verify_peaks(model, state, res, rgb, depth, VerifyConfig(peaks=1, refine_stages=()))
     assert v1.peak == 0 and v1.xz == pytest.approx((3.25, 1.0))  # one peak: nothing to choose from
+
+
+STAGES = ((0.2, 6.0), (0.1, 4.0), (0.05, 2.0), (0.025, 1.0))
+
+
+def test_pose_search_finds_the_minimum_of_a_bowl():
+    """On a separable quadratic bowl the coarse-to-fine 3 x 3 x 3 search ends within half its last step of the
+    minimum (reach: the sum of the steps), counts one batch of 27 poses per stage and never raises the loss."""
+    target = np.array([1.03, -0.47, math.radians(5.0)])
+    calls = []
+
+    def bowl(poses: np.ndarray) -> np.ndarray:
+        calls.append(len(poses))
+        d = poses - target
+        return d[:, 0] ** 2 + 2.0 * d[:, 1] ** 2 + 0.5 * d[:, 2] ** 2
+
+    start = np.array([1.2, -0.2, math.radians(-3.0)])
+    best, loss = refine_pose(bowl, start, STAGES)
+    assert calls == [27] * len(STAGES)
+    assert np.all(np.abs(best[:2] - target[:2]) <= 0.0125 + 1e-9), best
+    assert abs(best[2] - target[2]) <= math.radians(0.5) + 1e-9
+    assert loss == pytest.approx(float(bowl(best[None])[0])) and loss < float(bowl(start[None])[0])
+    far = np.array([2.0, -0.47, target[2]])  # 0.97 m away: beyond the 0.375 m reach, it goes as far as it can
+    assert refine_pose(bowl, far, STAGES)[0][0] == pytest.approx(2.0 - 0.375)
+    same, inf = refine_pose(bowl, start, ())
+    np.testing.assert_allclose(same, start)
+    assert np.isinf(inf)
+    wrapped, _ = refine_pose(lambda p: np.abs(p[:, 2] - 3.2), np.array([0.0, 0.0, 3.1]), STAGES)
+    assert -math.pi <= wrapped[2] <= math.pi and wrapped[2] == pytest.approx(3.2 - 2 * math.pi, abs=math.radians(0.5))
+
+
+def test_verification_with_the_pose_search(box_map):
+    """The search starts from the chosen candidate (kept in ``unrefined``), within its reach, and lowers the render's
+    loss; refining every peak still chooses the right one. (The box room's loss is too flat to ask for accuracy: its
+    minimum lies off the true pose, unlike the apartments' (LOCALIZER_CARD.md, render verification).)"""
+    model, state, rgb, depth, query = box_map
+    res = two_peak_result((3.25, 1.0), (2.5, 3.5), yaw_bin=2)
+    plain = verify_peaks(model, state, res, rgb, depth, VerifyConfig(refine_stages=(), resolution=16))
+    for refine_all in (False, True):
+        v = verify_peaks(model, state, res, rgb, depth, VerifyConfig(refine_stages=STAGES, refine_all=refine_all, resolution=16))
+        assert v.peak == 1
+        assert v.unrefined == pytest.approx((*plain.xz, plain.yaw))
+        K, pix, gt_rgb, gt_depth = coarse_target(rgb, depth, VerifyConfig(resolution=16))
+        pm = model.renderer.prepare(state.latents, state.counts)
+        before, after = render_losses(model.renderer, pm, np.array([v.unrefined, [*v.xz, v.yaw]]), K, pix, gt_rgb,
+                                      gt_depth, 10.0)
+        assert after <= before  # the search never makes the render worse
+        assert np.hypot(v.xz[0] - v.unrefined[0], v.xz[1] - v.unrefined[1]) <= 0.375 * math.sqrt(2) + 1e-9
+    with pytest.raises(ValueError, match="refine_stages"):
+        VerifyConfig(refine_stages=((0.0, 1.0),))

@@ -198,6 +198,17 @@ def test_query_upload_localizes_and_bad_uploads_notify(app: RnrVizApp) -> None:
     assert "centre-cropped" in app.notifications[-2][1]
 
 
+def test_a_query_that_cannot_be_localized_says_why(app: RnrVizApp, monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(*_args, **_kwargs):
+        raise ValueError("the map is empty: take a few steps before localizing")
+
+    app.upload_query("q.png", _rgbd_png(app), None)
+    monkeypatch.setattr(app.localizer, "localize", refuse)
+    app.localize_query(None)
+    assert app.notifications[-1][0] == "Not localized" and "map is empty" in app.notifications[-1][1]
+    assert app.query.status.content.startswith("**Not localized:**")  # not left at "Localizing..."
+
+
 def test_missing_localizer_gives_clear_notice(app: RnrVizApp) -> None:
     app.localizer, app.localizer_note = None, "localizer weights not found at /x/localizer.pt"
     app.upload_query("q.png", _rgbd_png(app), None)
@@ -335,7 +346,8 @@ def test_compile_flag_compiles_the_field_in_the_background(box_room: SceneMesh, 
 
 
 def test_query_localizer_verifies_the_heatmaps_peaks_by_rendering(app: RnrVizApp) -> None:
-    """The app's localizer render-checks F_loc's peaks; without the check it returns the argmax's position."""
+    """The app's localizer render-checks F_loc's peaks and searches the pose by rendering; without the check it
+    returns the argmax's position."""
     for _ in range(3):
         app.act(Action.TURN_LEFT)
     rgb, depth = app.state.sim.observe(FREE_START)
@@ -345,5 +357,9 @@ def test_query_localizer_verifies_the_heatmaps_peaks_by_rendering(app: RnrVizApp
     plain = QueryLocalizer(app.localizer.model, app.localizer.localizer, verify=False).localize(state, rgb, depth, K)
     assert plain.peak == 0 and 0 <= checked.peak < 3
     np.testing.assert_array_equal(checked.heatmap, plain.heatmap)
-    if checked.peak == 0:  # the argmax kept: the same position (the heading comes from its best rotation)
-        assert (checked.pose_map.x, checked.pose_map.z) == pytest.approx((plain.pose_map.x, plain.pose_map.z))
+    assert checked.unrefined is not None and plain.unrefined is None  # the pose search ran from the chosen peak
+    if checked.peak == 0:  # the argmax kept: the search starts at its position (the heading: its best rotation)
+        assert (checked.unrefined.x, checked.unrefined.z) == pytest.approx((plain.pose_map.x, plain.pose_map.z))
+    reach = sum(step for step, _ in app.localizer.verify_cfg.refine_stages)
+    assert abs(checked.pose_map.x - checked.unrefined.x) <= reach + 1e-9
+    assert abs(checked.pose_map.z - checked.unrefined.z) <= reach + 1e-9
