@@ -196,8 +196,8 @@ def main(argv: list[str] | None = None) -> dict:
                          "with any stages the table gets a second verification row, without the search")
     ap.add_argument("--refine-all", action=argparse.BooleanOptionalAction, default=VerifyConfig.refine_all,
                     help="search every peak's pose before choosing (else only the chosen one)")
-    ap.add_argument("--refine-queries", type=int, default=100000,
-                    help="queries also run with the pose search (the first N; it costs ~1-3 s each on one core)")
+    ap.add_argument("--refine-queries", type=int, default=0,
+                    help="queries also run with the pose search: the first N (0: all; it costs ~1-3 s each)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> dict:
                     "mean_ms": float(np.mean([v["ms"] for v in ver]))}
         if a.refine_stages:
             rcfg = replace(vcfg, refine_stages=a.refine_stages, refine_all=a.refine_all)
-            sub = case_of[: a.refine_queries]
+            sub = case_of[: a.refine_queries] if a.refine_queries > 0 else case_of
             ref = [run_verified(loc, model, case, qi, rcfg) for case, qi in sub]
             rows.append(recall_rows(
                 f"{name} + pose search ({len(rcfg.refine_stages)} stages, "

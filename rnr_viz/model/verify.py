@@ -37,7 +37,7 @@ from jaxtyping import Float
 
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import pose2d_to_cam_torch
-from rnr_viz.model.decoder import camera_rays_map
+from rnr_viz.model.decoder import LatentRenderer, PreparedMap, camera_rays_map
 from rnr_viz.model.localizer import PEAK_RADIUS, LocalizationResult, subcell_peak
 from rnr_viz.model.rnr_map import MapState, RNRMap
 from rnr_viz.model.tracker import photometric_loss
@@ -161,10 +161,11 @@ def coarse_target(rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, 
 
 
 @torch.no_grad()
-def render_losses(renderer, pm, poses: Float[np.ndarray, "M 3"], K: Intrinsics, pix: torch.Tensor,
-                  gt_rgb: Float[torch.Tensor, "N 3"], gt_depth: Float[torch.Tensor, "N"],
+def render_losses(renderer: LatentRenderer, pm: PreparedMap, poses: Float[np.ndarray, "M 3"], K: Intrinsics,
+                  pix: torch.Tensor, gt_rgb: Float[torch.Tensor, "N 3"], gt_depth: Float[torch.Tensor, "N"],
                   max_depth: float) -> Float[np.ndarray, "M"]:
-    """:func:`photometric_loss` (L1 rgb + L1 depth / max_depth) of each pose's render of ``pix``, in one batch."""
+    """:func:`photometric_loss` (L1 rgb + L1 depth / max_depth) of each pose's render of ``pix``: every pose's rays
+    rendered together, :data:`RENDER_CHUNK` at a time."""
     rays = [camera_rays_map(pose2d_to_cam_torch(torch.tensor(p, dtype=torch.float32)), K, pix) for p in poses]
     o, d = torch.cat([o for o, _ in rays]), torch.cat([d for _, d in rays])
     outs = [renderer.render_prepared(pm, o[i:i + RENDER_CHUNK], d[i:i + RENDER_CHUNK])
