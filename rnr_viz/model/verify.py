@@ -205,12 +205,12 @@ def verify_peaks(model: RNRMap, state: MapState, result: LocalizationResult, rgb
     K, pix, gt_rgb, gt_depth = coarse_target(rgb, depth, cfg)
     renderer = model.renderer
     pm = renderer.prepare(state.latents, state.counts)
-    losses = render_losses(renderer, pm, cands.reshape(-1, 3), K, pix, gt_rgb, gt_depth, cfg.max_depth).reshape(P, Y)
-    best_y = losses.argmin(1)  # (P,) each peak's best heading
 
-    def loss_fn(poses: np.ndarray) -> np.ndarray:
+    def loss_fn(poses: np.ndarray) -> np.ndarray:  # (M, 3) -> (M,)
         return render_losses(renderer, pm, poses, K, pix, gt_rgb, gt_depth, cfg.max_depth)
 
+    losses = loss_fn(cands.reshape(-1, 3)).reshape(P, Y)
+    best_y = losses.argmin(1)  # (P,) each peak's best heading
     if cfg.refine_stages and cfg.refine_all:
         refined = [refine_pose(loss_fn, cands[k, best_y[k]], cfg.refine_stages) for k in range(P)]
         peak_loss = np.array([loss for _, loss in refined])

@@ -121,8 +121,9 @@ class NavAgentConfig:
     """Our optional addition (0 = off): a persistence rule for ``stop_min_ncc``: the ``stop_persist_k``-th verifying
     match on one goal estimate whose NCC is below ``stop_min_ncc`` but at least ``stop_persist_ncc`` verifies the STOP
     (the idea: a true goal seen from 0.2-0.3 m off under actuation noise aligns at NCC 0.6-0.8 again and again;
-    measured below, look-alike places do so too). The count restarts when an estimate is confirmed or rejected. Traced with noise
-    on (apt_3007_4): 11 such matches 0.21-0.28 m from the goal, NCC 0.60-0.795, all vetoed, the estimate rejected.
+    measured below, look-alike places do so too). The count restarts when an estimate is confirmed or rejected.
+    Traced with noise on (apt_3007_4): 11 such matches 0.21-0.28 m from the goal, NCC 0.60-0.795, all vetoed, the
+    estimate rejected.
     Measured with noise on (nav_comparison.md, 2026-12-25, exact replays): no (K, T) in 2-5 x 0.5-0.75 gained an
     episode on 60 val or 120 curved test episodes, each lost 0-3 (look-alike places 4.2 m off matched 7 times at NCC
     0.77-0.79), so it stays off."""
