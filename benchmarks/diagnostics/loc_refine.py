@@ -30,9 +30,9 @@ CONFIGS = {  # explicit, so a re-run reproduces the committed rows whatever Veri
     "verify": VerifyConfig(resolution=16, refine_stages=(), refine_all=False),
     "chosen_s4_r16": VerifyConfig(resolution=16, refine_stages=S4, refine_all=False),
     "chosen_s4_r12": VerifyConfig(resolution=12, refine_stages=S4, refine_all=False),
-    "all_s3_r16": VerifyConfig(resolution=16, refine_stages=S3, refine_all=True),
-    "all_s4_r12": VerifyConfig(resolution=12, refine_stages=S4, refine_all=True),
-    "all_s4_r16": VerifyConfig(resolution=16, refine_stages=S4, refine_all=True),
+    "all_s3_r16": VerifyConfig(resolution=16, refine_stages=S3, refine_all=True, choice_stages=3),
+    "all_s4_r12": VerifyConfig(resolution=12, refine_stages=S4, refine_all=True, choice_stages=4),
+    "all_s4_r16": VerifyConfig(resolution=16, refine_stages=S4, refine_all=True, choice_stages=4),
 }
 
 

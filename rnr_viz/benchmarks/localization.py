@@ -61,10 +61,13 @@ def run_floc(loc: Localizer, model: RNRMap, case: TrajectoryCase, rgb: np.ndarra
             "heat": res.heatmap, "pred_rc": res.cell, "true_rc": true[[1, 0]] / 0.25 + case.counts.shape[0] // 2}
 
 
-def run_verified(loc: Localizer, model: RNRMap, case: TrajectoryCase, qi: int, cfg: VerifyConfig) -> dict:
-    """F_loc and then render verification of its peaks (:func:`verify_peaks`) for one query; ms for both."""
-    r = torch.from_numpy(case.rgb[qi]).permute(2, 0, 1).float() / 255.0
-    d = torch.from_numpy(case.depth[qi])
+def run_verified(loc: Localizer, model: RNRMap, case: TrajectoryCase, qi: int, cfg: VerifyConfig,
+                 rgb: np.ndarray | None = None, depth: np.ndarray | None = None) -> dict:
+    """F_loc and then render verification of its peaks (:func:`verify_peaks`) for one query (the recorded frame
+    ``qi``, or ``rgb`` / ``depth`` given for it, e.g. with objects added); error vs frame ``qi``'s pose; ms for
+    both."""
+    r = torch.from_numpy(case.rgb[qi] if rgb is None else rgb).permute(2, 0, 1).float() / 255.0
+    d = torch.from_numpy(case.depth[qi] if depth is None else depth)
     t0 = time.perf_counter()
     res = localize(loc, model, case.latents, case.counts, r, d)
     v = verify_peaks(model, MapState(case.latents, case.counts), res, r, d, cfg)
@@ -196,6 +199,8 @@ def main(argv: list[str] | None = None) -> dict:
                          "with any stages the table gets a second verification row, without the search")
     ap.add_argument("--refine-all", action=argparse.BooleanOptionalAction, default=VerifyConfig.refine_all,
                     help="search every peak's pose before choosing (else only the chosen one)")
+    ap.add_argument("--choice-stages", type=int, default=VerifyConfig.choice_stages,
+                    help="with --refine-all: search stages every peak runs before the choice")
     ap.add_argument("--refine-queries", type=int, default=0,
                     help="queries also run with the pose search: the first N (0: all; it costs ~1-3 s each)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
@@ -227,12 +232,14 @@ def main(argv: list[str] | None = None) -> dict:
         verified = {"config": asdict(vcfg), "other_peak_chosen": float(np.mean([v["peak"] > 0 for v in ver])),
                     "mean_ms": float(np.mean([v["ms"] for v in ver]))}
         if a.refine_stages:
-            rcfg = replace(vcfg, refine_stages=a.refine_stages, refine_all=a.refine_all)
+            rcfg = replace(vcfg, refine_stages=a.refine_stages, refine_all=a.refine_all,
+                           choice_stages=a.choice_stages)
             sub = case_of[: a.refine_queries] if a.refine_queries > 0 else case_of
             ref = [run_verified(loc, model, case, qi, rcfg) for case, qi in sub]
             rows.append(recall_rows(
                 f"{name} + pose search ({len(rcfg.refine_stages)} stages, "
-                f"{'every peak' if rcfg.refine_all else 'chosen peak'}; {len(sub)} queries)",
+                f"{f'every peak {rcfg.choice_stages} before the choice' if rcfg.refine_all else 'chosen peak'}; "
+                f"{len(sub)} queries)",
                 np.array([v["err"] for v in ref]), np.array([v["yaw_err"] for v in ref]),
                 float(np.median([v["ms"] for v in ref]))))
             if len(sub) < len(case_of):  # the same queries without the search, for the side-by-side

@@ -17,11 +17,13 @@ worse (69.0 / 89.2 / 94.8 %: a candidate a few cm and degrees off does not match
 Pose search (``refine_stages``, on by default since 2026-12-25): a candidate is a heatmap position and a rotation
 channel's heading, so it lies up to a cell and 10 degrees off; a coarse-to-fine 3 x 3 x 3 grid search of (x, z, yaw)
 (steps 0.2 / 0.1 / 0.05 / 0.025 m and 6 / 4 / 2 / 1 deg) on the same coarse render loss moves it to the render's
-minimum, and with ``refine_all`` every peak is searched before the choice, so the peaks are compared at their best
-poses. Chosen on 211 val queries (``benchmarks/diagnostics/loc_refine.py``): recall at 0.25 / 0.5 / 1 m 87.7 / 96.7
-/ 98.1 % at 12 x 12 against 74.9 / 91.0 / 95.3 % for the verification alone and 75.4 / 91.9 / 96.7 % for F_loc, about
-2 s per query on one core (the chosen peak only: 86.7 / 95.7 / 96.2 %, 0.7 s). Test split, 1,080 queries: 81.1 / 94.8
-/ 97.6 % against F_loc's 65.4 / 86.9 / 94.4 % (LOCALIZER_CARD.md).
+minimum, and with ``refine_all`` every peak runs the first ``choice_stages`` (2) stages before the choice, so the
+peaks are compared near their best poses; the chosen one then runs the rest. Chosen on 211 val queries
+(``benchmarks/diagnostics/loc_refine.py``, all 4 stages before the choice): recall at 0.25 / 0.5 / 1 m 87.7 / 96.7 /
+98.1 % at 12 x 12 against 74.9 / 91.0 / 95.3 % for the verification alone and 75.4 / 91.9 / 96.7 % for F_loc, about
+2 s per query on one core (the chosen peak only: 86.7 / 95.7 / 96.2 %, 0.7 s). Two stages before the choice instead
+of four recalled as much on 1,056 val queries with 225 renders per query instead of 333
+(``benchmarks/diagnostics/loc_choice.py``); numbers on the test split in LOCALIZER_CARD.md.
 
 Frames: candidate poses are map-frame (x_m, z_m, yaw) as in :mod:`rnr_viz.geometry.transforms`; heatmap cells are
 (row, col) with x = (col - W // 2) * cell_size, z = (row - H // 2) * cell_size, as :func:`decode`.
@@ -78,7 +80,12 @@ class VerifyConfig:
     refine_all: bool = True
     """Refine every peak's best heading, then choose among the refined poses (with ``margin``): a candidate a cell
     and some degrees off its true pose renders worse than a wrong place seen exactly, so refined losses tell the
-    peaks apart better. ``peaks`` times the cost of refining the chosen one only."""
+    peaks apart better. Costs ``choice_stages`` stages per peak on top of refining the chosen one only."""
+    choice_stages: int = 2
+    """With ``refine_all``: the first stages of ``refine_stages`` that every peak runs before the choice; the chosen
+    peak then runs the rest. 2 recalled as much as all 4 on 1,056 val queries (87.9 / 96.7 / 97.6 % against 87.4 /
+    96.4 / 97.6 % at 0.25 / 0.5 / 1 m) with 225 renders per query instead of 333
+    (``benchmarks/diagnostics/loc_choice.py``)."""
 
     def __post_init__(self) -> None:
         if self.peaks < 1 or self.pixels < 1 or not self.yaw_offsets_deg:
@@ -86,6 +93,8 @@ class VerifyConfig:
                              f"{self.yaw_offsets_deg}")
         if any(len(st) != 2 or st[0] <= 0 or st[1] < 0 for st in self.refine_stages):
             raise ValueError(f"refine_stages must be (step_m > 0, yaw_step_deg >= 0) pairs, got {self.refine_stages}")
+        if self.choice_stages < 0:
+            raise ValueError(f"choice_stages must be >= 0, got {self.choice_stages}")
 
 
 @dataclass
@@ -211,17 +220,20 @@ def verify_peaks(model: RNRMap, state: MapState, result: LocalizationResult, rgb
 
     losses = loss_fn(cands.reshape(-1, 3)).reshape(P, Y)
     best_y = losses.argmin(1)  # (P,) each peak's best heading
-    if cfg.refine_stages and cfg.refine_all:
-        refined = [refine_pose(loss_fn, cands[k, best_y[k]], cfg.refine_stages) for k in range(P)]
-        peak_loss = np.array([loss for _, loss in refined])
+    starts = cands[np.arange(P), best_y]  # (P, 3)
+    before = cfg.refine_stages[: cfg.choice_stages] if cfg.refine_all else ()
+    if before:
+        searched = [refine_pose(loss_fn, starts[k], before) for k in range(P)]
+        poses, peak_loss = np.stack([pose for pose, _ in searched]), np.array([loss for _, loss in searched])
     else:
-        peak_loss = losses.min(1)
+        poses, peak_loss = starts, losses.min(1)
     p = int(np.argmin(peak_loss))
     if peak_loss[p] > (1.0 - cfg.margin) * peak_loss[0]:  # not clearly better than the first peak: keep it
         p = 0
-    start = cands[p, best_y[p]]
+    start = starts[p]
     if not cfg.refine_stages:
         return VerifiedPose((float(start[0]), float(start[1])), float(start[2]), p, cands, losses)
-    best = refined[p][0] if cfg.refine_all else refine_pose(loss_fn, start, cfg.refine_stages)[0]
+    after = cfg.refine_stages[len(before):]
+    best = refine_pose(loss_fn, poses[p], after)[0] if after else poses[p]
     return VerifiedPose((float(best[0]), float(best[1])), float(best[2]), p, cands, losses,
                         (float(start[0]), float(start[1]), float(start[2])))

@@ -125,9 +125,12 @@ def test_verification_with_the_pose_search(box_map):
     model, state, rgb, depth, query = box_map
     res = two_peak_result((3.25, 1.0), (2.5, 3.5), yaw_bin=2)
     plain = verify_peaks(model, state, res, rgb, depth, VerifyConfig(refine_stages=(), resolution=16))
-    for refine_all in (False, True):
-        v = verify_peaks(model, state, res, rgb, depth, VerifyConfig(refine_stages=STAGES, refine_all=refine_all, resolution=16))
+    finals = []
+    for refine_all, choice_stages in ((False, 0), (True, 2), (True, len(STAGES))):
+        cfg = VerifyConfig(refine_stages=STAGES, refine_all=refine_all, choice_stages=choice_stages, resolution=16)
+        v = verify_peaks(model, state, res, rgb, depth, cfg)
         assert v.peak == 1
+        finals.append((*v.xz, v.yaw))
         assert v.unrefined == pytest.approx((*plain.xz, plain.yaw))
         K, pix, gt_rgb, gt_depth = coarse_target(rgb, depth, VerifyConfig(resolution=16))
         pm = model.renderer.prepare(state.latents, state.counts)
@@ -135,5 +138,10 @@ def test_verification_with_the_pose_search(box_map):
                                       gt_depth, 10.0)
         assert after <= before  # the search never makes the render worse
         assert np.hypot(v.xz[0] - v.unrefined[0], v.xz[1] - v.unrefined[1]) <= 0.375 * math.sqrt(2) + 1e-9
+    # the same peak chosen: searching its first stages before the choice and the rest after ends where searching
+    # all of them after the choice does
+    assert finals[1] == pytest.approx(finals[0]) and finals[2] == pytest.approx(finals[0])
     with pytest.raises(ValueError, match="refine_stages"):
         VerifyConfig(refine_stages=((0.0, 1.0),))
+    with pytest.raises(ValueError, match="choice_stages"):
+        VerifyConfig(choice_stages=-1)
