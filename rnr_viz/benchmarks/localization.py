@@ -209,6 +209,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--results-dir", default=None, help="JSON folder (default benchmarks/results)")
     ap.add_argument("--figure-dir", default=str(FIG_DIR))
     a = ap.parse_args(argv)
+    if a.choice_stages < 0:
+        ap.error(f"--choice-stages must be >= 0, got {a.choice_stages}")
     torch.set_num_threads(a.threads)
     model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant, a.seed)
     cases = make_cases(model, a.queries, a.data_root, a.seed)

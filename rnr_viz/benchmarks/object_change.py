@@ -8,21 +8,26 @@ with the extra geometry, at a fraction of the cost (no BVH rebuild of the apartm
 fraction of pixels whose visible surface changed; levels as the paper's (commented) bins: OC1 (5, 10] %,
 OC2 (10, 20] %, OC3 (20, 30] %, OC4 (30, 40] %. Each query is tried for each level (object count and size grow with
 the level, up to ``--attempts`` draws); recall per level at 0.25 / 0.5 / 1 m and the unchanged recall of the same
-queries. ``python -m rnr_viz.bench object_change [--queries 300 --per-level 300]``.
+queries. With ``--verify`` (default) every changed and unchanged query is also localized by F_loc + render
+verification + pose search (:func:`verify_peaks` with its defaults): the map renders the scene without the objects,
+so the comparison with the changed query is what is tested. ``python -m rnr_viz.bench object_change [--queries 300
+--per-level 300 --no-verify]``.
 """
 
 import argparse
 import math
+from dataclasses import asdict
 
 import numpy as np
 import torch
 import trimesh
 
-from rnr_viz.benchmarks._locbench import load_models, recall_rows
+from rnr_viz.benchmarks._locbench import TrajectoryCase, load_models, recall_rows
 from rnr_viz.benchmarks.common import format_table, save_results
-from rnr_viz.benchmarks.localization import make_cases, run_floc
+from rnr_viz.benchmarks.localization import make_cases, run_floc, run_verified
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D
+from rnr_viz.model.verify import VerifyConfig
 from rnr_viz.scene.renderer import Renderer
 from rnr_viz.scene.types import SceneMesh
 
@@ -79,6 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--localizer", default="")
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
+    ap.add_argument("--verify", action=argparse.BooleanOptionalAction, default=True,
+                    help="also localize every query with render verification + pose search (~1-2 s each)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
     ap.add_argument("--results-dir", default=None)
@@ -87,30 +94,46 @@ def main(argv: list[str] | None = None) -> dict:
     model, loc, weights = load_models(a.autoencoder, a.localizer, a.variant, a.seed)
     rng = np.random.default_rng([a.seed, 7])
     cases = make_cases(model, a.queries, a.data_root, a.seed)
-    base, per = [], {name: [] for name, _, _ in LEVELS}
-    frac = {name: [] for name, _, _ in LEVELS}
+    vcfg = VerifyConfig(seed=a.seed) if a.verify else None
+    levels = ["none", *(name for name, _, _ in LEVELS)]
+    err = {lv: [] for lv in levels}
+    err_v = {lv: [] for lv in levels}
+    ms_v = {lv: [] for lv in levels}
+    frac = {lv: [] for lv in levels}
+
+    def measure(level: str, case: TrajectoryCase, qi: int, rgb: np.ndarray, depth: np.ndarray, f: float) -> None:
+        err[level].append(run_floc(loc, model, case, rgb, depth, qi)["err"])
+        frac[level].append(f)
+        if vcfg is not None:
+            v = run_verified(loc, model, case, qi, vcfg, rgb, depth)
+            err_v[level].append(v["err"])
+            ms_v[level].append(v["ms"])
+
     for case in cases:
         for qi in case.q_idx:
-            base.append(run_floc(loc, model, case, case.rgb[qi], case.depth[qi], int(qi))["err"])
+            measure("none", case, int(qi), case.rgb[qi], case.depth[qi], 0.0)
             world = Pose2D(*map(float, case.world_poses[qi]))
             for li, (name, lo, hi) in enumerate(LEVELS):
-                if len(per[name]) >= a.per_level:
+                if len(err[name]) >= a.per_level:
                     continue
                 for _ in range(a.attempts):
                     rgb, depth, f = composite(case.rgb[qi], case.depth[qi], random_objects(rng, world, li), world)
                     if lo < f <= hi:
-                        per[name].append(run_floc(loc, model, case, rgb, depth, int(qi))["err"])
-                        frac[name].append(f)
+                        measure(name, case, int(qi), rgb, depth, f)
                         break
-    rows = [{**recall_rows("unchanged", np.array(base), None, float("nan")), "level": "none",
-             "avg_changed": 0.0}]
-    for name, _, _ in LEVELS:
-        e = np.array(per[name])
-        row = recall_rows(f"F_loc ({a.variant})", e, None, float("nan"))
-        row.update(level=name, avg_changed=float(np.mean(frac[name])) if len(e) else float("nan"),
-                   mean_err_m=float(e.mean()) if len(e) else float("nan"))
-        rows.append(row)
-    cols = ["level", "queries", "avg_changed", "mean_err_m", "r@0.25m", "r@0.5m", "r@1m"]
+    methods = [(f"F_loc ({a.variant})", err, {lv: [] for lv in levels})]
+    if vcfg is not None:
+        methods.append((f"F_loc ({a.variant}) + verification + pose search", err_v, ms_v))
+    rows = []
+    for lv in levels:
+        for method, errs, times in methods:
+            e, ms = np.array(errs[lv]), times[lv]
+            row = recall_rows(method, e, None, float(np.median(ms)) if ms else float("nan"))
+            row.update(level=lv, avg_changed=float(np.mean(frac[lv])) if len(e) else float("nan"),
+                       mean_err_m=float(e.mean()) if len(e) else float("nan"))
+            rows.append(row)
+    cols = ["level", "method", "queries", "avg_changed", "mean_err_m", "r@0.25m", "r@0.5m", "r@1m", "ms_per_query"]
     table = format_table(rows, cols)
-    save_results(f"object_change_{a.variant}", {**vars(a), **weights}, rows, table, a.results_dir)
+    config = {**vars(a), **weights, "verify_config": asdict(vcfg) if vcfg is not None else None}
+    save_results(f"object_change_{a.variant}", config, rows, table, a.results_dir)
     return {"rows": rows}

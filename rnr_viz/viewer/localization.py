@@ -29,8 +29,8 @@ def default_localizer_path() -> Path:
 
 VIEWER_VERIFY = VerifyConfig(refine_all=False)
 """The viewer's render verification: the library's defaults, but the pose search runs on the chosen peak only, for an
-interactive answer (val, LOCALIZER_CARD.md: 86.7 / 95.7 / 96.2 % at 0.25 / 0.5 / 1 m in 0.7 s per query on one core,
-against 87.7 / 96.7 / 98.1 % in 2.0 s when every peak is searched)."""
+interactive answer (1,056 val queries, LOCALIZER_CARD.md: 86.8 / 95.5 / 96.8 % at 0.25 / 0.5 / 1 m with 117 renders
+per query, against 87.9 / 96.7 / 97.6 % with the 225 of the defaults' 2 stages on every peak; 0.7 s on one core)."""
 
 
 @dataclass(frozen=True)

@@ -29,3 +29,11 @@ def test_refine_stages_parse_from_the_command_line():
     for bad in ("0.2", "0:1", "a:b", "0.1:-2"):
         with pytest.raises(argparse.ArgumentTypeError, match="STEP_M:YAW_DEG"):
             parse_stages(bad)
+
+
+def test_a_negative_choice_stage_count_is_refused_before_any_work(capsys):
+    from rnr_viz.benchmarks.localization import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--choice-stages", "-1"])
+    assert e.value.code == 2 and "--choice-stages must be >= 0" in capsys.readouterr().err
