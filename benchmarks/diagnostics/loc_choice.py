@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _shards import pending_queries
 
 from rnr_viz.benchmarks._locbench import load_models
-from rnr_viz.benchmarks.localization import make_cases
 from rnr_viz.model.localizer import localize
 from rnr_viz.model.rnr_map import MapState
 from rnr_viz.model.verify import VerifyConfig, candidate_poses, coarse_target, refine_pose, render_losses
@@ -35,19 +35,11 @@ RES = (16, 24)
 def main() -> None:
     split, queries, shard, nshards, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
     model, loc, _ = load_models("", "", "loc")
-    cases = make_cases(model, queries, "cache/trajectories", 0, split)[shard::nshards]
-    done = set()
-    if Path(out).exists():
-        done = {(r["scene"], r["traj"], r["qi"]) for r in map(json.loads, Path(out).read_text().splitlines())}
     renderer = model.renderer
     with open(out, "a") as f:
-        for case in cases:
+        for case, todo in pending_queries(model, split, queries, shard, nshards, out):
             pm = renderer.prepare(case.latents, case.counts)
-            for qi in case.q_idx:
-                if (case.scene, case.traj, int(qi)) in done:
-                    continue
-                rgb = torch.from_numpy(case.rgb[qi]).permute(2, 0, 1).float() / 255.0
-                depth = torch.from_numpy(case.depth[qi])
+            for qi, rgb, depth in todo:
                 res = localize(loc, model, case.latents, case.counts, rgb, depth)
                 cands = candidate_poses(res, BASE, model.cfg.map.cell_size)  # (P, Y, 3)
                 targets = {r: coarse_target(rgb, depth, replace(BASE, resolution=r)) for r in (12, *RES)}

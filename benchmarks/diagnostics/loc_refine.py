@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _shards import pending_queries
 
 from rnr_viz.benchmarks._locbench import load_models
-from rnr_viz.benchmarks.localization import make_cases
 from rnr_viz.model.localizer import localize
 from rnr_viz.model.rnr_map import MapState
 from rnr_viz.model.verify import VerifyConfig, verify_peaks
@@ -39,18 +39,10 @@ CONFIGS = {  # explicit, so a re-run reproduces the committed rows whatever Veri
 def main() -> None:
     split, queries, shard, nshards, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
     model, loc, _ = load_models("", "", "loc")
-    cases = make_cases(model, queries, "cache/trajectories", 0, split)[shard::nshards]
-    done = set()
-    if Path(out).exists():
-        done = {(r["scene"], r["traj"], r["qi"]) for r in map(json.loads, Path(out).read_text().splitlines())}
     with open(out, "a") as f:
-        for case in cases:
+        for case, todo in pending_queries(model, split, queries, shard, nshards, out):
             state = MapState(case.latents, case.counts)
-            for qi in case.q_idx:
-                if (case.scene, case.traj, int(qi)) in done:
-                    continue
-                rgb = torch.from_numpy(case.rgb[qi]).permute(2, 0, 1).float() / 255.0
-                depth = torch.from_numpy(case.depth[qi])
+            for qi, rgb, depth in todo:
                 res = localize(loc, model, case.latents, case.counts, rgb, depth)
                 rec = {"scene": case.scene, "traj": case.traj, "qi": int(qi), "true": case.poses[qi].tolist(),
                        "floc": [*res.xz, res.yaw_corr], "ms": {}}
