@@ -9,8 +9,8 @@ fraction of pixels whose visible surface changed; levels as the paper's (comment
 OC2 (10, 20] %, OC3 (20, 30] %, OC4 (30, 40] %. Each query is tried for each level (object count and size grow with
 the level, up to ``--attempts`` draws); recall per level at 0.25 / 0.5 / 1 m and the unchanged recall of the same
 queries. With ``--verify`` (default) every changed and unchanged query is also localized by F_loc + render
-verification + pose search (:func:`verify_peaks` with its defaults): the map renders the scene without the objects,
-so the comparison with the changed query is what is tested. ``python -m rnr_viz.bench object_change [--queries 300
+verification + pose search (:func:`verify_peaks` with its defaults); the map renders the scene without the objects,
+so its renders are compared with a query they no longer match everywhere. ``python -m rnr_viz.bench object_change [--queries 300
 --per-level 300 --no-verify]``.
 """
 
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--autoencoder", default="")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (1 measured fastest on the shared 2 cores)")
     ap.add_argument("--verify", action=argparse.BooleanOptionalAction, default=True,
-                    help="also localize every query with render verification + pose search (~1-2 s each)")
+                    help="also localize every query with render verification + pose search (~0.8 s each)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data-root", default="cache/trajectories")
     ap.add_argument("--results-dir", default=None)
