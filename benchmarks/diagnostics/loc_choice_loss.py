@@ -20,9 +20,7 @@ import torch
 
 from rnr_viz.benchmarks._locbench import load_models
 from rnr_viz.benchmarks.localization import make_cases
-from rnr_viz.geometry.transforms import pose2d_to_cam_torch
-from rnr_viz.model.decoder import camera_rays_map
-from rnr_viz.model.verify import VerifyConfig, coarse_target
+from rnr_viz.model.verify import VerifyConfig, coarse_target, render_poses
 
 torch.set_num_threads(1)
 CHOICE_STAGE = 2
@@ -45,13 +43,11 @@ def main(out: str) -> None:
             K, pix, g_rgb, g_d = coarse_target(rgb, torch.from_numpy(case.depth[qi]), cfg)
             peaks = []
             for pk in r["peaks"][:3]:
-                pose = torch.tensor(pk["stages"][CHOICE_STAGE]["pose"], dtype=torch.float32)
-                o, d = camera_rays_map(pose2d_to_cam_torch(pose), K, pix)
-                with torch.no_grad():
-                    ro = model.renderer.render_prepared(pm, o, d)
-                peaks.append({"rgb": (ro.rgb - g_rgb).abs().mean(1).tolist(),
-                              "dep": ((ro.depth - g_d).abs() / cfg.max_depth).tolist(),
-                              "op": ro.opacity.tolist(), "pose": pk["stages"][-1]["pose"]})
+                rgb_n3, dep_n, op_n = (t[0] for t in render_poses(model.renderer, pm, np.array(
+                    [pk["stages"][CHOICE_STAGE]["pose"]]), K, pix))
+                peaks.append({"rgb": (rgb_n3 - g_rgb).abs().mean(1).tolist(),
+                              "dep": ((dep_n - g_d).abs() / cfg.max_depth).tolist(),
+                              "op": op_n.tolist(), "pose": pk["stages"][-1]["pose"]})
             rows.append({"true": r["true"], "peaks": peaks})
     Path(out).write_text(json.dumps(rows))
     print(f"wrote {len(rows)} queries to {out}")

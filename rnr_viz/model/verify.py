@@ -170,19 +170,28 @@ def coarse_target(rgb: Float[torch.Tensor, "3 H W"], depth: Float[torch.Tensor, 
 
 
 @torch.no_grad()
-def render_losses(renderer: LatentRenderer, pm: PreparedMap, poses: Float[np.ndarray, "M 3"], K: Intrinsics,
-                  pix: torch.Tensor, gt_rgb: Float[torch.Tensor, "N 3"], gt_depth: Float[torch.Tensor, "N"],
-                  max_depth: float) -> Float[np.ndarray, "M"]:
-    """:func:`photometric_loss` (L1 rgb + L1 depth / max_depth) of each pose's render of ``pix``: every pose's rays
-    rendered together, :data:`RENDER_CHUNK` at a time."""
+def render_poses(renderer: LatentRenderer, pm: PreparedMap, poses: Float[np.ndarray, "M 3"], K: Intrinsics,
+                 pix: torch.Tensor) -> tuple[Float[torch.Tensor, "M N 3"], Float[torch.Tensor, "M N"],
+                                             Float[torch.Tensor, "M N"]]:
+    """(rgb, z-depth, opacity) of pixels ``pix`` (N flat indices) rendered from each map-frame pose: every pose's rays
+    together, :data:`RENDER_CHUNK` at a time."""
     rays = [camera_rays_map(pose2d_to_cam_torch(torch.tensor(p, dtype=torch.float32)), K, pix) for p in poses]
     o, d = torch.cat([o for o, _ in rays]), torch.cat([d for _, d in rays])
     outs = [renderer.render_prepared(pm, o[i:i + RENDER_CHUNK], d[i:i + RENDER_CHUNK])
             for i in range(0, o.shape[0], RENDER_CHUNK)]
-    rgb, dep = torch.cat([r.rgb for r in outs]), torch.cat([r.depth for r in outs])
-    n, M = pix.numel(), len(poses)
-    return np.array([float(photometric_loss(rgb[i * n:(i + 1) * n], dep[i * n:(i + 1) * n], gt_rgb, gt_depth, 1.0,
-                                            max_depth)) for i in range(M)])
+    M, n = len(poses), pix.numel()
+    return (torch.cat([r.rgb for r in outs]).reshape(M, n, 3), torch.cat([r.depth for r in outs]).reshape(M, n),
+            torch.cat([r.opacity for r in outs]).reshape(M, n))
+
+
+def render_losses(renderer: LatentRenderer, pm: PreparedMap, poses: Float[np.ndarray, "M 3"], K: Intrinsics,
+                  pix: torch.Tensor, gt_rgb: Float[torch.Tensor, "N 3"], gt_depth: Float[torch.Tensor, "N"],
+                  max_depth: float) -> Float[np.ndarray, "M"]:
+    """:func:`photometric_loss` (L1 rgb + L1 depth / max_depth) of each pose's render of ``pix``
+    (:func:`render_poses`)."""
+    rgb, dep, _ = render_poses(renderer, pm, poses, K, pix)
+    return np.array([float(photometric_loss(rgb[i], dep[i], gt_rgb, gt_depth, 1.0, max_depth))
+                     for i in range(len(poses))])
 
 
 def refine_pose(loss_fn: Callable[[Float[np.ndarray, "M 3"]], Float[np.ndarray, "M"]], pose: Float[np.ndarray, "3"],
