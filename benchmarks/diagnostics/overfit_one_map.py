@@ -21,7 +21,7 @@ import torch
 from rnr_viz.benchmarks.reconstruction import depth_mae, nearest_frame, psnr, reproject
 from rnr_viz.geometry.camera import Intrinsics
 from rnr_viz.geometry.transforms import Pose2D, pose2d_to_cam_torch
-from rnr_viz.model.rnr_map import MapState, default_weights_path, load_checkpoint
+from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
 from rnr_viz.scene.splits import split_seeds
 from rnr_viz.training.data import DEFAULT_ROOT, Batch, TrajectoryBatchSource
 from rnr_viz.training.losses import reconstruction_loss
