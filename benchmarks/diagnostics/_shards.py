@@ -1,4 +1,5 @@
 """Resumable sharded runs over the localization benchmark's queries (shared by the ``loc_*`` diagnostics)."""
+import gzip
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,3 +23,10 @@ def pending_queries(model: RNRMap, split: str, queries: int, shard: int, nshards
                  torch.from_numpy(case.depth[qi])) for qi in case.q_idx if (case.scene, case.traj, int(qi)) not in done]
         if todo:
             yield case, todo
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """The records of a JSON-lines file, gzip-compressed when its name ends in ``.gz``."""
+    p = Path(path)
+    text = gzip.decompress(p.read_bytes()).decode() if p.name.endswith(".gz") else p.read_text()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]

@@ -10,7 +10,6 @@ recorded), then the refined pose's loss re-rendered at 16 x 16 and 24 x 24. The 
 of peaks, stages before the choice, comparison resolution, margin) without rendering again: recall at 0.25 / 0.5 / 1 m
 of the chosen peak's fully searched pose, and the renders each rule costs.
 """
-import gzip
 import json
 import math
 import sys
@@ -19,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _shards import pending_queries
+from _shards import pending_queries, read_jsonl
 
 from rnr_viz.benchmarks._locbench import load_models
 from rnr_viz.model.localizer import localize
@@ -84,10 +83,7 @@ def choose(rec: dict, peaks: int, stage: int, res: str, margin: float, prior: fl
 
 
 def summary(paths: list[str]) -> None:
-    def lines(p: str) -> list[str]:
-        return (gzip.decompress(Path(p).read_bytes()).decode() if p.endswith(".gz") else Path(p).read_text()).splitlines()
-
-    recs = [json.loads(line) for p in paths for line in lines(p)]
+    recs = [r for p in paths for r in read_jsonl(p)]
     n = len(recs)
     print(f"{n} queries")
     e_all = np.array([[err(p["stages"][-1]["pose"], r["true"]) for p in r["peaks"]] for r in recs])

@@ -9,7 +9,6 @@ area-averaged query, keeping per-pixel colour and depth errors and the opacity. 
 (margin 0.1 unless named) with the mean L1 (the shipped loss; it reproduces the records' choice), trimmed L1, colour
 or depth alone, other depth weights and the median, scored at each chosen peak's fully searched pose.
 """
-import gzip
 import json
 import math
 import sys
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _shards import read_jsonl
 
 from rnr_viz.benchmarks._locbench import load_models
 from rnr_viz.benchmarks.localization import make_cases
@@ -29,8 +29,7 @@ CHOICE_STAGE = 2
 def main(out: str) -> None:
     recs = {}
     for p in sorted(Path("benchmarks/results").glob("loc_choice_val_shard*.jsonl.gz")):
-        for line in gzip.decompress(p.read_bytes()).decode().splitlines():
-            r = json.loads(line)
+        for r in read_jsonl(p):
             recs[(r["scene"], r["traj"], r["qi"])] = r
     model, _, _ = load_models("", "", "loc")
     cfg = VerifyConfig()

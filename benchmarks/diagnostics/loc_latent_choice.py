@@ -11,15 +11,15 @@ the centre) is compared with the map resampled on the same 33 x 33 grid placed a
 2 and after 4 stages): the mean cosine of the latents over the cells observed in both, and the fraction of the
 query's observed cells that the map has observed. The summary replays choice rules that add ``-lambda * cosine``
 to the render loss."""
-import gzip
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from _shards import read_jsonl
+from loc_choice import choose, err
 
 from rnr_viz.benchmarks.localization import make_cases
 from rnr_viz.geometry.camera import Intrinsics
@@ -56,7 +56,7 @@ def features(q_lat: torch.Tensor, q_obs: torch.Tensor, m_lat: torch.Tensor, m_ob
 
 
 def main_features(records: list[str], out: str) -> None:
-    recs = [json.loads(x) for r in records for x in (gzip.open(r, "rt") if r.endswith(".gz") else open(r))]
+    recs = [x for r in records for x in read_jsonl(r)]
     done = set()
     if Path(out).exists():
         done = {(r["scene"], r["traj"], r["qi"]) for r in map(json.loads, Path(out).read_text().splitlines())}
@@ -66,9 +66,8 @@ def main_features(records: list[str], out: str) -> None:
             by_traj.setdefault((r["scene"], r["traj"]), []).append(r)
     model = load_checkpoint(default_weights_path()).eval()
     cell, md = model.cfg.map.cell_size, model.cfg.map.max_depth
-    split = "val"
     with open(out, "a") as f, torch.no_grad():
-        for case in make_cases(model, 1000, "cache/trajectories", 0, split):
+        for case in make_cases(model, 1000, "cache/trajectories", 0, "val"):
             todo = by_traj.get((case.scene, case.traj), [])
             for r in todo:
                 qi = r["qi"]
@@ -89,14 +88,9 @@ def main_features(records: list[str], out: str) -> None:
                 f.flush()
 
 
-def err(p: list[float], t: list[float]) -> float:
-    return math.hypot(p[0] - t[0], p[1] - t[1])
-
-
 def main_summary(records: list[str], feats: str) -> None:
-    recs = {(r["scene"], r["traj"], r["qi"]): r
-            for rr in records for r in map(json.loads, (gzip.open(rr, "rt") if rr.endswith(".gz") else open(rr)))}
-    fe = [json.loads(x) for x in (gzip.open(feats, "rt") if feats.endswith(".gz") else open(feats))]
+    recs = {(r["scene"], r["traj"], r["qi"]): r for rr in records for r in read_jsonl(rr)}
+    fe = read_jsonl(feats)
     print(f"{len(fe)} queries")
     tc = np.array([x["true_feat"]["cos"][0] for x in fe])
     print(f"cosine at the true pose: median {np.median(tc):.3f}")
@@ -118,21 +112,12 @@ def main_summary(records: list[str], feats: str) -> None:
                       f"{100 * (e < .5).mean():.1f} / {100 * (e < 1).mean():.1f} %")
 
 
-def shipped_choice(r: dict, peaks: int = 3, stages: int = 2, margin: float = 0.1) -> int:
-    """The shipped rule (``VerifyConfig`` defaults) replayed on a record: lowest loss after ``stages`` stages among
-    the first ``peaks``, unless not ``margin`` lower than F_loc's own peak's."""
-    loss = np.array([pk["stages"][stages]["loss"] for pk in r["peaks"][:peaks]])
-    k = int(loss.argmin())
-    return 0 if k and loss[k] > loss[0] * (1 - margin) else k
-
-
 def main_misses(records: list[str], sheet: str, cols: int = 6, most: int = 36) -> None:
     """A contact sheet of the queries the shipped rule places >= 0.5 m off (label: its error / the best searched
     peak's error, m)."""
     import cv2
 
-    recs = {(r["scene"], r["traj"], r["qi"]): r
-            for rr in records for r in map(json.loads, (gzip.open(rr, "rt") if rr.endswith(".gz") else open(rr)))}
+    recs = {(r["scene"], r["traj"], r["qi"]): r for rr in records for r in read_jsonl(rr)}
     model = load_checkpoint(default_weights_path()).eval()
     tiles, n = [], 0
     for case in make_cases(model, 1000, "cache/trajectories", 0, "val"):
@@ -140,7 +125,7 @@ def main_misses(records: list[str], sheet: str, cols: int = 6, most: int = 36) -
             r = recs.get((case.scene, case.traj, int(qi)))
             if r is None:
                 continue
-            e = err(r["peaks"][shipped_choice(r)]["stages"][4]["pose"], r["true"])
+            e = err(r["peaks"][choose(r, 3, 2, "12", 0.1)]["stages"][4]["pose"], r["true"])  # the shipped rule
             best = min(err(pk["stages"][4]["pose"], r["true"]) for pk in r["peaks"][:3])
             if e >= 0.5:
                 n += 1
