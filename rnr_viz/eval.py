@@ -60,6 +60,10 @@ class EvalConfig:
     """Render observations even if the agent does not need images (agents that need them always get them)."""
     workers: int = 1
     """Parallel worker processes (one torch thread each); 1 runs in this process."""
+    threads: int | None = None
+    """Torch threads per episode process (default: 1 in each worker process; torch's own default, one per core, when
+    ``workers`` is 1). Two evaluations side by side with ``--workers 1`` each want ``--threads 1``, so that together
+    they do not run more torch threads than there are cores."""
     order: Literal["file", "interleave"] = "file"
     """Order the episodes still to run are started in: file order, or interleaved (round robin over the splits,
     and within a split over its scenes) so that an interrupted run's results so far cover every split and scene
@@ -250,6 +254,10 @@ class SerialExecutor:
     """Every episode in this process, in order, on one shared :class:`SimulatorPool`."""
 
     def run(self, episodes: list[Episode], cfg: EvalConfig) -> Iterator[EpisodeResult | EpisodeError]:
+        if cfg.threads is not None:
+            import torch
+
+            torch.set_num_threads(cfg.threads)
         pool = SimulatorPool(cfg)
         for e in episodes:
             yield run_one_safe(e, cfg, pool)
@@ -262,7 +270,7 @@ _WORKER: dict[str, object] = {}
 def _init_worker(cfg: EvalConfig) -> None:
     import torch
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(cfg.threads or 1)
     _WORKER["pool"] = SimulatorPool(cfg)
     _WORKER["cfg"] = cfg
 
@@ -349,6 +357,8 @@ def main(cfg: EvalConfig) -> dict:
     from rnr_viz.benchmarks.common import save_results
 
     agent_spec(cfg.agent)
+    if cfg.threads is not None and cfg.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {cfg.threads}")
     if cfg.look_weights is not None and not Path(cfg.look_weights).is_file():
         raise FileNotFoundError(f"--look-weights: no F_loc checkpoint at {cfg.look_weights}")
     episodes = select_ids(first_per_split(load_episodes(cfg.episodes)[: cfg.limit], cfg.per_split), cfg.ids_file)

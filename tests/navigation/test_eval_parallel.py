@@ -150,3 +150,19 @@ def test_nav_agents_plan_their_end_game_against_the_evaluation_step_limit(monkey
     monkeypatch.setattr(factory, "make_nav_agent", lambda *a, cfg=None, **k: seen.setdefault("cfg", cfg))
     AGENTS["rnr"].make(None, EvalConfig(agent="rnr", max_steps=321))
     assert seen["cfg"].episode_steps == 321 and seen["cfg"].endgame_steps == EvalConfig().nav.endgame_steps > 0
+
+
+def test_threads_sets_the_serial_executors_torch_threads_and_is_validated(tmp_path):
+    import torch
+
+    from rnr_viz.eval import main
+
+    before = torch.get_num_threads()
+    try:
+        list(SerialExecutor().run([_ep(0)], EvalConfig(agent="random", threads=1)))
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(ValueError, match="--threads must be >= 1"):
+        main(EvalConfig(agent="random", threads=0, out=tmp_path / "r.json"))
+    assert not (tmp_path / "r.episodes.jsonl").exists()
