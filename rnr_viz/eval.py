@@ -64,7 +64,8 @@ class EvalConfig:
     """Torch threads per episode process (default: 1 in each worker process; torch's own default, one per core, when
     ``workers`` is 1). Two evaluations side by side with ``--workers 1`` each want ``--threads 1``, so that together
     they do not run more torch threads than there are cores (2026-12-25, two noise-on runs side by side on the 2-core
-    machine: with 2 threads each neither finished an episode in 18 min; with 1 each, a 499-step episode took 136 s)."""
+    machine: with 2 threads each they finished 1 episode between them in 19 min; with 1 each, a 499-step episode took
+    136 s)."""
     order: Literal["file", "interleave"] = "file"
     """Order the episodes still to run are started in: file order, or interleaved (round robin over the splits,
     and within a split over its scenes) so that an interrupted run's results so far cover every split and scene
