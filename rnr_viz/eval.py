@@ -59,7 +59,7 @@ class EvalConfig:
     render: bool = False
     """Render observations even if the agent does not need images (agents that need them always get them)."""
     workers: int = 1
-    """Parallel worker processes (one torch thread each); 1 runs in this process."""
+    """Parallel worker processes (one torch thread each unless ``threads``); 1 runs in this process."""
     threads: int | None = None
     """Torch threads per episode process (default: 1 in each worker process; torch's own default, one per core, when
     ``workers`` is 1). Two evaluations side by side with ``--workers 1`` each want ``--threads 1``, so that together
@@ -282,8 +282,8 @@ def _run_in_worker(episode: Episode) -> EpisodeResult | EpisodeError:
 
 
 class ProcessExecutor:
-    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes, one torch thread each; each worker
-    keeps its own simulators (scenes load once per worker)."""
+    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes, one torch thread each (or
+    ``EvalConfig.threads``); each worker keeps its own simulators (scenes load once per worker)."""
 
     def __init__(self, workers: int) -> None:
         if workers < 1:

@@ -6,14 +6,18 @@ trajectories), any other seed records trajectories the training never saw in the
 python -m rnr_viz.training.data --split train --trajectories 4 --steps 60 --limit 6 --root TRAIN_ROOT --seed S
 python benchmarks/diagnostics/ae_scene_gap.py TRAIN_ROOT"""
 import sys
-
-import numpy as np, torch
 from pathlib import Path
+
+import numpy as np
+import torch
 
 from rnr_viz.model.rnr_map import default_weights_path, load_checkpoint
 from rnr_viz.scene.splits import split_seeds
-from rnr_viz.training.data import TrajectoryBatchSource, DEFAULT_ROOT
+from rnr_viz.training.data import DEFAULT_ROOT, TrajectoryBatchSource
 from rnr_viz.training.train_autoencoder import AutoencoderTrainConfig, validate
+
+if len(sys.argv) != 2 or not (Path(sys.argv[1]) / "train").is_dir():
+    sys.exit(__doc__.splitlines()[-1] + "   (TRAIN_ROOT/train/apt_* recorded as above)")
 torch.set_num_threads(1)
 cfg = AutoencoderTrainConfig(source="scenes")
 m = load_checkpoint(default_weights_path()).eval()
