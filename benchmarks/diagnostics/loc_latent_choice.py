@@ -59,7 +59,7 @@ def main_features(records: list[str], out: str) -> None:
     recs = [x for r in records for x in read_jsonl(r)]
     done = set()
     if Path(out).exists():
-        done = {(r["scene"], r["traj"], r["qi"]) for r in map(json.loads, Path(out).read_text().splitlines())}
+        done = {(r["scene"], r["traj"], r["qi"]) for r in read_jsonl(out)}
     by_traj: dict[tuple[int, int], list[dict]] = {}
     for r in recs:
         if (r["scene"], r["traj"], r["qi"]) not in done:

@@ -11,11 +11,10 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
-from _shards import pending_queries
+from _shards import pending_queries, read_jsonl
 
 from rnr_viz.benchmarks._locbench import load_models
 from rnr_viz.model.localizer import localize
@@ -56,7 +55,7 @@ def main() -> None:
 
 
 def summary(paths: list[str]) -> None:
-    recs = [json.loads(line) for p in paths for line in Path(p).read_text().splitlines()]
+    recs = [r for p in paths for r in read_jsonl(p)]
     keys = [k for k in recs[0] if isinstance(recs[0][k], list) and k != "true"]
     print(f"{len(recs)} queries")
     for k in keys:
